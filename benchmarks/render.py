@@ -1,0 +1,134 @@
+"""Render speed and memory of warp-rte on the reference scenes, beside Mitsuba 3's.
+
+    python benchmarks/render.py [FOLDER] [--spp 64] [--repeat 3] [--threads T]
+
+Scenes: every `*.xml` in FOLDER (default `../shared/refs` next to the repository, else
+`tests/data/refs`), then the bundled `examples/scenes/fog_spot.xml`. Each is rendered at its
+own resolution with `--spp` samples per pixel and seed 0: one warm-up render (it includes
+kernel compilation), then the best of `--repeat` timed renders.
+
+Prints a Markdown table (paste it into the README), with a progress line per scene on
+stderr. Columns: pixels; spp; the warm-up time; the best time; Msamples/s = pixels * spp /
+best / 1e6; the peak resident memory of the process that rendered it (each scene runs in a
+fresh process, so the number is that scene's own); and, where mitsuba is importable,
+Mitsuba's best time on the same XML (its own integrator, same spp and resolution, warm-up
+first) and the ratio ours / Mitsuba, "n/a" otherwise. Mitsuba runs `llvm_ad_rgb` where that
+works and `scalar_rgb` otherwise; the cell names the variant. `--threads` applies to both.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import multiprocessing
+import os
+import resource
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+EXAMPLE = REPO / "examples" / "scenes" / "fog_spot.xml"
+
+
+def _peak_rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # Linux: KiB
+
+
+def bench_ours(xml: str, spp: int, repeat: int, threads: int | None) -> dict:
+    """Warm-up and best render time of warp-rte on one scene, in this process."""
+    import warp_rte as wr
+
+    scene = wr.load_file(xml)
+    t0 = time.perf_counter()
+    img = wr.render(scene, spp=spp, seed=0, threads=threads)
+    warmup = time.perf_counter() - t0
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        wr.render(scene, spp=spp, seed=0, threads=threads)
+        times.append(time.perf_counter() - t0)
+    return {"pixels": img.shape[0] * img.shape[1], "warmup": warmup, "best": min(times),
+            "rss": _peak_rss_mib()}
+
+
+def bench_mitsuba(xml: str, spp: int, repeat: int, threads: int | None, variant: str) -> float:
+    """Best render time of Mitsuba on one scene (after a warm-up render), in this process."""
+    import drjit as dr
+    import mitsuba as mi
+    import numpy as np
+
+    mi.set_variant(variant)
+    if threads is not None:
+        dr.set_thread_count(threads)
+    scene = mi.load_file(xml)
+    np.asarray(mi.render(scene, spp=spp, seed=0))          # warm-up; asarray forces evaluation
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        np.asarray(mi.render(scene, spp=spp, seed=0))
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def isolated(fn, *args):
+    """fn(*args) in a fresh process: clean peak memory, and a crash (Dr.Jit's LLVM backend
+    can abort the process) raises BrokenProcessPool here instead of ending the benchmark."""
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(fn, *args).result()
+
+
+def scene_files(folder: Path | None) -> list[Path]:
+    """The *.xml files of the folder (or of the default one), then the bundled example."""
+    if folder is None:
+        candidates = [REPO.parent / "shared" / "refs", REPO / "tests" / "data" / "refs"]
+        folder = next((c for c in candidates if c.is_dir()), None)
+    elif not folder.is_dir():
+        sys.exit(f"{folder}: no such folder")
+    found = sorted(folder.glob("*.xml")) if folder is not None else []
+    return found + [EXAMPLE]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description="Render timings of warp-rte (and Mitsuba 3) as a Markdown table.")
+    p.add_argument("folder", type=Path, nargs="?", default=None, help="folder of scene XML files")
+    p.add_argument("--spp", type=int, default=64, help="samples per pixel (default 64)")
+    p.add_argument("--repeat", type=int, default=3, help="timed renders per scene, the best counts (default 3)")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: each renderer's own)")
+    args = p.parse_args()
+
+    have_mitsuba = importlib.util.find_spec("mitsuba") is not None
+    variants = ["llvm_ad_rgb", "scalar_rgb"] if have_mitsuba else []
+    rows = []
+    for xml in scene_files(args.folder):
+        print(f"{xml.name}: warp-rte ...", file=sys.stderr, flush=True)
+        ours = isolated(bench_ours, str(xml), args.spp, args.repeat, args.threads)
+        mitsuba, ratio = "n/a", "n/a"
+        while variants:
+            print(f"{xml.name}: mitsuba {variants[0]} ...", file=sys.stderr, flush=True)
+            try:
+                mi_best = isolated(bench_mitsuba, str(xml), args.spp, args.repeat, args.threads, variants[0])
+            except BrokenProcessPool:
+                print(f"mitsuba {variants[0]} crashed; using {', '.join(variants[1:]) or 'no Mitsuba'} from now on",
+                      file=sys.stderr)
+                variants.pop(0)
+                continue
+            mitsuba, ratio = f"{mi_best:.3f} ({variants[0]})", f"{ours['best'] / mi_best:.2f}"
+            break
+        msps = ours["pixels"] * args.spp / ours["best"] / 1e6
+        rows.append([xml.stem, str(ours["pixels"]), str(args.spp), f"{ours['warmup']:.2f}",
+                     f"{ours['best']:.3f}", f"{msps:.2f}", f"{ours['rss']:.0f}", mitsuba, ratio])
+
+    threads = args.threads if args.threads is not None else f"default ({os.cpu_count()} cores)"
+    print(f"spp {args.spp}, best of {args.repeat} after a warm-up, threads: {threads}\n")
+    header = ["scene", "pixels", "spp", "warm-up s", f"best s (of {args.repeat})", "Msamples/s",
+              "peak RSS MiB", "Mitsuba s", "ours/Mitsuba"]
+    print("| " + " | ".join(header) + " |")
+    print("|" + "|".join("---" for _ in header) + "|")
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+
+
+if __name__ == "__main__":
+    main()

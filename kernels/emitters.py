@@ -1,0 +1,137 @@
+"""Emitters: area (one-sided, Mitsuba), point, spot, constant environment.
+
+Next-event estimation picks an emitter uniformly (as Mitsuba does), then a point on it:
+area emitters choose a triangle by area and a uniform point on it, parameterised by
+barycentrics, so the sample moves with the emitter (estimator.md (A)). The returned
+weight is Le·G/p in the solid-angle sense, differentiable in the live emitter parameters;
+the returned pdf is detached, for multiple importance sampling.
+"""
+import warp as wp
+
+from .autodiff import detach_f, detach_v
+from .constants import EMITTER_AREA, EMITTER_CONSTANT, EMITTER_POINT, EMITTER_SPOT, INV_FOUR_PI
+from .geometry import Geometry, face_area, face_point, shading_normal
+from .sampling import square_to_uniform_sphere, square_to_uniform_triangle
+
+
+@wp.struct
+class Emitters:
+    count: int
+    env: int                              # index of the constant emitter, -1 if none
+    type: wp.array(dtype=int)             # (E,) EMITTER_* code
+    radiance: wp.array(dtype=wp.vec3)     # (E,) area/constant radiance, point/spot intensity
+    position: wp.array(dtype=wp.vec3)     # (E,) point/spot position
+    frame: wp.array(dtype=wp.mat33)       # (E,) spot: columns (x, y, beam axis z)
+    cutoff: wp.array(dtype=float)         # (E,) spot cut-off angle, radians
+    beam_width: wp.array(dtype=float)     # (E,) spot full-intensity angle, radians
+    tri_begin: wp.array(dtype=int)        # (E,) area: range of its faces in tri_face
+    tri_end: wp.array(dtype=int)
+    tri_face: wp.array(dtype=int)         # faces of all area emitters
+    tri_cdf: wp.array(dtype=float)        # per-emitter area CDF over its faces (inclusive)
+    area: wp.array(dtype=float)           # (E,) total area of an area emitter
+
+
+@wp.func
+def spot_falloff(em: Emitters, e: int, w_local: wp.vec3) -> float:
+    """Mitsuba's spot profile: 1 inside beam_width, linear in angle down to 0 at cutoff."""
+    cos_theta = w_local[2]
+    cutoff = em.cutoff[e]
+    beam = em.beam_width[e]
+    f = float(0.0)
+    if cos_theta > wp.cos(detach_f(cutoff)):
+        if cos_theta >= wp.cos(detach_f(beam)):
+            f = 1.0
+        else:
+            theta = wp.acos(wp.clamp(cos_theta, -1.0, 1.0))
+            f = (cutoff - theta) / wp.max(cutoff - beam, 1.0e-7)
+    return f
+
+
+@wp.func
+def sample_face(em: Emitters, e: int, u: float) -> int:
+    """Face of area emitter e with probability proportional to its area (binary search)."""
+    lo = em.tri_begin[e]
+    hi = em.tri_end[e] - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if em.tri_cdf[mid] < u:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@wp.func
+def face_probability(em: Emitters, k: int, e: int) -> float:
+    prev = float(0.0)
+    if k > em.tri_begin[e]:
+        prev = em.tri_cdf[k - 1]
+    return em.tri_cdf[k] - prev
+
+
+@wp.func
+def sample_emitter(geo: Geometry, em: Emitters, x: wp.vec3, rng: wp.uint32):
+    """Next-event estimation from the point x (live).
+
+    Returns (wi: unit direction from x to the emitter (live), dist: distance (live; 1e30
+    for the environment), weight: Le · G / p as RGB (live; the receiving cosine and the
+    BSDF or phase function are the caller's), pdf: solid-angle pdf (detached; 0 for delta
+    lights), rng).
+    """
+    wi = wp.vec3(0.0, 0.0, 1.0)
+    dist = float(1.0e30)
+    weight = wp.vec3(0.0)
+    pdf = float(0.0)
+    if em.count == 0:
+        return wi, dist, weight, pdf, rng
+    e = wp.min(int(wp.randf(rng) * float(em.count)), em.count - 1)
+    p_select = 1.0 / float(em.count)
+    kind = em.type[e]
+    u = wp.vec2(wp.randf(rng), wp.randf(rng))
+    if kind == EMITTER_AREA:
+        k = sample_face(em, e, wp.randf(rng))
+        face = em.tri_face[k]
+        bc = square_to_uniform_triangle(u)
+        y = face_point(geo, face, bc[0], bc[1])
+        n = shading_normal(geo, face, bc[0], bc[1])
+        v = y - x
+        dist = wp.length(v)
+        wi = v / dist
+        cos_y = -wp.dot(n, wi)
+        if cos_y > 0.0:
+            # area-measure sample on the live triangle: the Jacobian of the barycentric
+            # parameterisation is area(π) / area_detached (1 in the primal)
+            area_d = detach_f(face_area(geo, face))
+            jac = face_area(geo, face) / area_d
+            p_area_d = p_select * face_probability(em, k, e) / area_d
+            weight = em.radiance[e] * (cos_y * jac / (dist * dist * p_area_d))
+            pdf = detach_f(p_area_d * dist * dist / cos_y)
+    elif kind == EMITTER_CONSTANT:
+        wi = square_to_uniform_sphere(u)
+        pdf = p_select * INV_FOUR_PI
+        weight = em.radiance[e] / pdf
+    else:
+        v = em.position[e] - x
+        dist = wp.length(v)
+        wi = v / dist
+        weight = em.radiance[e] / (dist * dist * p_select)
+        if kind == EMITTER_SPOT:
+            w_local = wp.transpose(em.frame[e]) * (-wi)
+            weight = weight * spot_falloff(em, e, w_local)
+    return wi, dist, weight, pdf, rng
+
+
+@wp.func
+def area_emitter_pdf(geo: Geometry, em: Emitters, e: int, face: int, x_prev: wp.vec3,
+                     y: wp.vec3, n: wp.vec3) -> float:
+    """Detached solid-angle pdf with which NEE from x_prev samples the point y on `face`."""
+    v = detach_v(y) - detach_v(x_prev)
+    d2 = wp.dot(v, v)
+    cos_y = wp.abs(wp.dot(detach_v(n), v)) / wp.sqrt(d2)
+    p_area = (1.0 / float(em.count)) / detach_f(em.area[e])
+    return p_area * d2 / wp.max(cos_y, 1.0e-12)
+
+
+@wp.func
+def environment_pdf(em: Emitters) -> float:
+    return INV_FOUR_PI / float(em.count)

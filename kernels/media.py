@@ -1,0 +1,238 @@
+"""Participating media: extinction lookups, free-flight sampling and transmittance.
+
+Homogeneous media use closed-form exponential sampling; heterogeneous media (a dense
+density grid, trilinear, times `scale`) use delta tracking for free flight and ratio
+tracking for transmittance, with a constant majorant (estimator.md §3.5).
+
+Differentiation (warp-notes.md): the tracking loops are dynamic, so nothing that carries
+gradient may be carried from one iteration to the next. Every weight of the walk along one
+ray is therefore accumulated as a *sum of logarithms*, each term a function of values that
+are not loop-carried (the ray's live origin and direction, the live vertices of the crossed
+face, the live medium arrays); the caller takes `exp` of the sum. Positions inside the loop
+are detached distances along the live ray (the spatial form of estimator.md (A)).
+"""
+import warp as wp
+
+from .autodiff import detach_f, detach_v
+from .constants import MEDIUM_HETEROGENEOUS, MEDIUM_HOMOGENEOUS
+from .geometry import Geometry, face_distance, find_face, medium_after
+
+
+@wp.struct
+class Media:
+    type: wp.array(dtype=int)             # (M,) MEDIUM_* code
+    sigma_t: wp.array(dtype=wp.vec3)      # (M,) homogeneous extinction (before scale)
+    albedo: wp.array(dtype=wp.vec3)       # (M,) single-scattering albedo
+    scale: wp.array(dtype=float)          # (M,) multiplier of sigma_t
+    phase_type: wp.array(dtype=int)       # (M,) PHASE_* code
+    g: wp.array(dtype=float)              # (M,) Henyey–Greenstein g
+    sample_emitters: wp.array(dtype=int)  # (M,) next-event estimation at medium vertices
+    density: wp.array(dtype=float)        # all grids, concatenated, x fastest
+    grid_offset: wp.array(dtype=int)      # (M,) first voxel of the medium's grid
+    grid_res: wp.array(dtype=wp.vec3i)    # (M,) (X, Y, Z) resolution
+    world_to_grid: wp.array(dtype=wp.mat44)  # (M,) world -> grid [0,1]^3
+    majorant: wp.array(dtype=float)       # (M,) max sigma_t (detached by construction)
+
+
+# ----------------------------------------------------------------- extinction lookups
+@wp.func
+def grid_voxel(media: Media, m: int, res: wp.vec3i, i: int, j: int, k: int) -> float:
+    i = wp.clamp(i, 0, res[0] - 1)
+    j = wp.clamp(j, 0, res[1] - 1)
+    k = wp.clamp(k, 0, res[2] - 1)
+    return media.density[media.grid_offset[m] + (k * res[1] + j) * res[0] + i]
+
+
+@wp.func
+def grid_density(media: Media, m: int, x: wp.vec3) -> float:
+    """Trilinear density at world point x: texel centres at (i + 1/2)/res, clamped at the
+    border, zero outside the grid's unit cube (Mitsuba's gridvolume)."""
+    p4 = media.world_to_grid[m] * wp.vec4(x[0], x[1], x[2], 1.0)
+    p = wp.vec3(p4[0], p4[1], p4[2])
+    inside = p[0] >= 0.0 and p[0] <= 1.0 and p[1] >= 0.0 and p[1] <= 1.0 and p[2] >= 0.0 and p[2] <= 1.0
+    if not inside:
+        return 0.0
+    res = media.grid_res[m]
+    gx = p[0] * float(res[0]) - 0.5
+    gy = p[1] * float(res[1]) - 0.5
+    gz = p[2] * float(res[2]) - 0.5
+    fx = wp.floor(detach_f(gx))
+    fy = wp.floor(detach_f(gy))
+    fz = wp.floor(detach_f(gz))
+    i = int(fx)
+    j = int(fy)
+    k = int(fz)
+    tx = gx - fx
+    ty = gy - fy
+    tz = gz - fz
+    c00 = (1.0 - tx) * grid_voxel(media, m, res, i, j, k) + tx * grid_voxel(media, m, res, i + 1, j, k)
+    c10 = (1.0 - tx) * grid_voxel(media, m, res, i, j + 1, k) + tx * grid_voxel(media, m, res, i + 1, j + 1, k)
+    c01 = (1.0 - tx) * grid_voxel(media, m, res, i, j, k + 1) + tx * grid_voxel(media, m, res, i + 1, j, k + 1)
+    c11 = (1.0 - tx) * grid_voxel(media, m, res, i, j + 1, k + 1) + tx * grid_voxel(media, m, res, i + 1, j + 1, k + 1)
+    c0 = (1.0 - ty) * c00 + ty * c10
+    c1 = (1.0 - ty) * c01 + ty * c11
+    return (1.0 - tz) * c0 + tz * c1
+
+
+@wp.func
+def sigma_t_at(media: Media, m: int, x: wp.vec3) -> wp.vec3:
+    """Extinction σt(x) = scale · (σt or grid density) (RGB)."""
+    if media.type[m] == MEDIUM_HOMOGENEOUS:
+        return media.scale[m] * media.sigma_t[m]
+    d = media.scale[m] * grid_density(media, m, x)
+    return wp.vec3(d, d, d)
+
+
+@wp.func
+def mean3(v: wp.vec3) -> float:
+    return (v[0] + v[1] + v[2]) / 3.0
+
+
+@wp.func
+def log3(v: wp.vec3) -> wp.vec3:
+    return wp.vec3(wp.log(v[0]), wp.log(v[1]), wp.log(v[2]))
+
+
+# ----------------------------------------------------------------- walking along a ray
+# Outcomes of `walk`.
+WALK_ESCAPED = wp.constant(0)    # left the scene (free-flight mode)
+WALK_SURFACE = wp.constant(1)    # stopped at a non-null surface (blocked, in transmittance mode)
+WALK_MEDIUM = wp.constant(2)     # a real collision in a medium (free-flight mode)
+WALK_REACHED = wp.constant(3)    # reached t_max unblocked (transmittance mode)
+
+
+@wp.func
+def segment_log_weight(media: Media, media_d: Media, m: int, o: wp.vec3, d: wp.vec3,
+                       t0: float, t1: float, t0_d: float, t1_d: float, sampled: int,
+                       collided: int):
+    """log of the weight of one medium segment [t0, t1] of the ray o + t d.
+
+    Homogeneous (transmittance T = exp(-σt (t1 - t0)), estimator.md (A): ∂T = -T Σt):
+      transmittance mode:        log T(π)
+      free flight, passed:       log T(π) - log P_d,  P_d = mean_c exp(-σt_c,d (t1 - t0))
+      free flight, collided:     log T(π) - log p_d,  p_d = mean_c σt_c,d exp(-σt_c,d (t1 - t0))
+        (spectral MIS over the channel that was used to sample; σs is applied by the caller)
+    Heterogeneous segments are weighted inside `walk` by the null-collision loop.
+    Returns the log weight (RGB, differentiable).
+    """
+    sig = sigma_t_at(media, m, o)
+    sig_d = sigma_t_at(media_d, m, detach_v(o))
+    length = t1 - t0
+    length_d = t1_d - t0_d
+    logw = -sig * length
+    if sampled == 1:
+        tr_d = wp.vec3(wp.exp(-sig_d[0] * length_d), wp.exp(-sig_d[1] * length_d), wp.exp(-sig_d[2] * length_d))
+        if collided == 1:
+            tr_d = wp.cw_mul(tr_d, sig_d)
+        p_d = wp.max(mean3(tr_d), 1.0e-30)
+        logw = logw - wp.vec3(wp.log(p_d))
+    return logw
+
+
+@wp.func
+def walk(geo: Geometry, media: Media, media_d: Media,
+         o: wp.vec3, d: wp.vec3, medium: int, t_start: float, t_max: float, sampled: int,
+         rng: wp.uint32):
+    """Follow the ray o + t d from t_start through index-matched (null) interfaces.
+
+    sampled = 1: free-flight sampling; stops at a real collision in a medium, at the first
+                 non-null surface, or on escaping.
+    sampled = 0: transmittance to t_max; stops at t_max or at a blocking surface.
+    Returns (outcome, face, t (detached distance of the event), medium at the event,
+    log weight (RGB, differentiable), rng).
+    """
+    o_d = detach_v(o)
+    d_d = detach_v(d)
+    logw = wp.vec3(0.0)
+    outcome = int(-1)
+    t_cur = t_start           # detached distance of the current segment's start
+    prev_face = int(-1)       # face the current segment starts on (-1: the ray's origin)
+    face_out = int(-1)
+    t_out = float(t_max)
+    n_cross = int(0)
+    while outcome < 0:
+        face, t_hit = find_face(geo, o_d, d_d, t_cur + 1.0e-4 * (1.0 + t_cur), t_max)
+        t_end = t_hit           # detached end of this segment
+        if face < 0 and sampled == 1:
+            t_end = 1.0e30
+        hit_null = int(0)
+        if face >= 0:
+            hit_null = geo.shape_null[geo.tri_shape[face]]
+        # live distances of the segment's ends (spatial form: measured from the live origin)
+        t0 = float(t_start)
+        if prev_face >= 0:
+            t0 = face_distance(geo, prev_face, o, d)
+        t1 = float(t_max)
+        if face >= 0:
+            t1 = face_distance(geo, face, o, d)
+        t0_d = detach_f(t0)
+        if medium >= 0:
+            if media.type[medium] == MEDIUM_HOMOGENEOUS:
+                collided = int(0)
+                if sampled == 1:
+                    # sample a distance with one RGB channel chosen uniformly
+                    sig_d = sigma_t_at(media_d, medium, o_d)
+                    uc = wp.randf(rng)
+                    c = wp.min(int(uc * 3.0), 2)
+                    u = wp.randf(rng)
+                    s = -wp.log(1.0 - u) / wp.max(sig_d[c], 1.0e-30)
+                    if t_cur + s < t_end:
+                        collided = 1
+                        t_out = t_cur + s
+                        outcome = WALK_MEDIUM
+                if collided == 1:
+                    logw = logw + segment_log_weight(media, media_d, medium, o, d, t0, t_out, t0_d, t_out, 1, 1)
+                elif face >= 0 or sampled == 0:
+                    logw = logw + segment_log_weight(media, media_d, medium, o, d, t0, t1, t0_d, t_end, sampled, 0)
+            else:
+                # delta tracking (sampled) / ratio tracking (transmittance) with majorant μ
+                mu = wp.max(media_d.majorant[medium], 1.0e-30)
+                t = t_cur
+                tracking = int(1)
+                while tracking == 1:
+                    t = t - wp.log(1.0 - wp.randf(rng)) / mu
+                    if t >= t_end:
+                        tracking = 0
+                    else:
+                        x_d = o_d + t * d_d
+                        x = o + t * d
+                        sig = sigma_t_at(media, medium, x)
+                        sig_d = sigma_t_at(media_d, medium, x_d)
+                        if sampled == 0:
+                            # ratio tracking: T *= 1 - σt/μ
+                            f_d = 1.0 - mean3(sig_d) / mu
+                            if f_d <= 1.0e-12:
+                                outcome = WALK_SURFACE     # transmittance 0
+                                tracking = 0
+                            else:
+                                logw = logw + log3(wp.vec3(1.0) - sig / mu)
+                        else:
+                            p_real = mean3(sig_d) / mu
+                            if wp.randf(rng) < p_real:
+                                # real collision: weight 1 / (μ P_real); σs applied by the caller
+                                logw = logw - wp.vec3(wp.log(mu * p_real))
+                                outcome = WALK_MEDIUM
+                                t_out = t
+                                tracking = 0
+                            else:
+                                # null collision: weight (μ - σt(π)) / (μ (1 - P_real))
+                                logw = logw + log3((wp.vec3(mu) - sig) / (mu * (1.0 - p_real)))
+        if outcome < 0:
+            if face < 0:
+                if sampled == 1:
+                    outcome = WALK_ESCAPED
+                else:
+                    outcome = WALK_REACHED
+            elif hit_null == 0:
+                outcome = WALK_SURFACE
+                face_out = face
+                t_out = t_hit
+            else:
+                # cross the index-matched interface
+                medium = medium_after(geo, face, d_d, medium)
+                t_cur = t_hit
+                prev_face = face
+                n_cross = n_cross + 1
+                if n_cross > 1024:
+                    outcome = WALK_SURFACE     # a degenerate ray stuck in coplanar faces
+    return outcome, face_out, t_out, medium, logw, rng

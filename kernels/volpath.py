@@ -1,0 +1,260 @@
+"""The volumetric path tracer: one estimator for the image and its interior derivative.
+
+Structure follows Mitsuba 3's `volpath` (depth counting, Russian roulette, next-event
+estimation with power-heuristic MIS at surfaces and in media), written so that `wp.Tape`
+can differentiate it (warp-notes.md, estimator.md §3):
+- every sampling decision uses detached values (the `*_d` structs, `detach_*`), and every
+  weight is f(π) / p_detached: its derivative is term (A);
+- hit points, normals and distances are recomputed from the live vertex arrays;
+- `bounce` holds one scattering event. The gradient kernel unrolls it `GRAD_MAX_DEPTH`
+  times (a constant loop with an `alive` flag, replayed exactly by the backward pass);
+  the forward-only render kernel runs the same `bounce` in a dynamic loop.
+"""
+import warp as wp
+
+from .autodiff import detach_f, detach_v
+from .bsdf import BSDFs, bsdf_delta_weight, bsdf_eval, bsdf_pdf, bsdf_sample
+from .camera import Camera, camera_ray
+from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
+from .geometry import Geometry, medium_after, ray_offset, ray_triangle, face_normal, shading_normal
+from .media import WALK_ESCAPED, WALK_MEDIUM, WALK_REACHED, WALK_SURFACE, Media, sigma_t_at, walk
+from .phase import phase_eval, phase_sample
+from .sampling import coordinate_system, power_heuristic, to_local, to_world
+
+# Scattering events the gradient kernel unrolls (Mitsuba's max_depth counts these + 1).
+GRAD_MAX_DEPTH = 16
+wp.set_module_options({"max_unroll": GRAD_MAX_DEPTH})
+
+
+@wp.struct
+class Options:
+    max_depth: int          # Mitsuba's max_depth; -1 is given as a large number
+    rr_depth: int
+    hide_emitters: int
+    seed: int
+    spp: int
+    pixel_begin: int        # first pixel (row-major) of this launch; thread i is pixel_begin + i
+
+
+@wp.func
+def transmittance(geo: Geometry, media: Media, media_d: Media, x: wp.vec3, w: wp.vec3,
+                  dist: float, medium: int, rng: wp.uint32):
+    """Transmittance from x along w over `dist` (through null interfaces): (T (RGB), rng)."""
+    t_min = ray_offset(geo, detach_v(x))
+    outcome, face, t, m, logw, rng = walk(geo, media, media_d, x, w, medium, t_min,
+                                          dist * (1.0 - 1.0e-4), 0, rng)
+    T = wp.vec3(0.0)
+    if outcome == WALK_REACHED:
+        T = wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
+    return T, rng
+
+
+@wp.func
+def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: Media,
+           em: Emitters, opt: Options,
+           o: wp.vec3, d: wp.vec3, beta: wp.vec3, L: wp.vec3, medium: int, depth: int,
+           alive: int, last_pos: wp.vec3, last_pdf: float, count_direct: int, rng: wp.uint32):
+    """One step of the path: from the ray (o, d) to the next scattering event and past it.
+
+    Path state: throughput `beta`, radiance `L` gathered so far, current `medium`, Mitsuba
+    `depth`, and, for MIS of emitters hit later, the last scattering position and
+    direction pdf (`count_direct`: 1 when an emitter hit is not also found by NEE).
+    Returns the updated state in the same order.
+    """
+    if alive == 0:
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+
+    # ---------------- Russian roulette (Mitsuba: q = min(max β, 0.95) past rr_depth)
+    if depth > opt.rr_depth:
+        q = wp.min(detach_f(wp.max(wp.max(beta[0], beta[1]), beta[2])), 0.95)
+        if wp.randf(rng) >= q:
+            alive = 0
+        else:
+            beta = beta / q
+    if depth >= opt.max_depth:
+        alive = 0
+    if alive == 0:
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+
+    # ---------------- free flight to the next event (through null interfaces)
+    t_min = float(0.0)
+    if depth > 0:
+        t_min = ray_offset(geo, detach_v(o))
+    outcome, face, t_d, medium, logw, rng = walk(geo, media, media_d, o, d, medium, t_min,
+                                                 1.0e30, 1, rng)
+    beta = wp.cw_mul(beta, wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2])))
+    wi_view = -d                                   # toward the previous vertex
+    show = 1
+    if depth == 0 and opt.hide_emitters == 1:
+        show = 0
+
+    if outcome == WALK_ESCAPED:
+        # ---------------- environment emission
+        if em.env >= 0 and show == 1:
+            mis = float(1.0)
+            if count_direct == 0:
+                mis = power_heuristic(last_pdf, environment_pdf(em))
+            L = L + wp.cw_mul(beta, em.radiance[em.env]) * mis
+        alive = 0
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+
+    if outcome == WALK_MEDIUM:
+        # ---------------- real collision in a medium: weight σs(x) (the walk gave T / p)
+        x = o + t_d * d
+        albedo = media.albedo[medium]
+        beta = wp.cw_mul(beta, wp.cw_mul(albedo, sigma_t_at(media, medium, x)))
+        depth = depth + 1
+        if depth >= opt.max_depth:
+            alive = 0
+            return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+        g = media.g[medium]
+        g_d = media_d.g[medium]
+        ptype = media.phase_type[medium]
+        # ---------------- next-event estimation: fp · Le G / p · T · w_mis
+        if media.sample_emitters[medium] == 1:
+            wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
+            if le_w[0] + le_w[1] + le_w[2] > 0.0:
+                T, rng = transmittance(geo, media, media_d, x, wl, dist, medium, rng)
+                fp = phase_eval(ptype, g, wi_view, wl)
+                mis = float(1.0)
+                if pdf_l > 0.0:
+                    mis = power_heuristic(pdf_l, phase_eval(ptype, g_d, detach_v(wi_view), detach_v(wl)))
+                L = L + wp.cw_mul(beta, wp.cw_mul(T, le_w)) * (fp * mis)
+        # ---------------- phase sampling: weight fp(π) / fp_detached
+        u = wp.vec2(wp.randf(rng), wp.randf(rng))
+        wo = phase_sample(ptype, g_d, detach_v(wi_view), u)
+        pdf_p = phase_eval(ptype, g_d, detach_v(wi_view), wo)
+        beta = beta * (phase_eval(ptype, g, wi_view, wo) / pdf_p)
+        last_pos = detach_v(x)
+        last_pdf = pdf_p
+        count_direct = 0
+        return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+
+    # ---------------- surface: recompute the hit from the live vertices
+    t, b1, b2 = ray_triangle(o, d, geo.vertices[geo.indices[3 * face + 0]],
+                             geo.vertices[geo.indices[3 * face + 1]],
+                             geo.vertices[geo.indices[3 * face + 2]])
+    x = o + t * d
+    n_g = face_normal(geo, face)
+    n_s = shading_normal(geo, face, b1, b2)
+    shape = geo.tri_shape[face]
+
+    # ---------------- emission of a hit emitter (one-sided), MIS against NEE
+    e = geo.shape_emitter[shape]
+    if e >= 0 and show == 1:
+        if wp.dot(n_s, wi_view) > 0.0:
+            mis = float(1.0)
+            if count_direct == 0:
+                mis = power_heuristic(last_pdf, area_emitter_pdf(geo, em, e, face, last_pos, x, n_s))
+            L = L + wp.cw_mul(beta, em.radiance[e]) * mis
+
+    b = geo.shape_bsdf[shape]
+    frame = coordinate_system(n_s)
+    frame_d = coordinate_system(detach_v(n_s))
+    wi_loc = to_local(frame, wi_view)
+    wi_loc_d = detach_v(wi_loc)
+
+    # ---------------- next-event estimation: fs|cos| · Le G / p · T · w_mis
+    if depth + 1 < opt.max_depth:
+        wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
+        wl_loc = to_local(frame, wl)
+        f = bsdf_eval(bsdfs, b, wi_loc, wl_loc)
+        if le_w[0] + le_w[1] + le_w[2] > 0.0 and f[0] + f[1] + f[2] > 0.0:
+            T, rng = transmittance(geo, media, media_d, x, wl, dist,
+                                   medium_after(geo, face, detach_v(wl), medium), rng)
+            mis = float(1.0)
+            if pdf_l > 0.0:
+                mis = power_heuristic(pdf_l, bsdf_pdf(bsdfs_d, b, wi_loc_d, detach_v(wl_loc)))
+            L = L + wp.cw_mul(wp.cw_mul(beta, f), wp.cw_mul(T, le_w)) * mis
+
+    # ---------------- BSDF sampling: weight f(π)|cos| / p_detached
+    u_lobe = wp.randf(rng)
+    u = wp.vec2(wp.randf(rng), wp.randf(rng))
+    bs = bsdf_sample(bsdfs_d, b, wi_loc_d, u_lobe, u)
+    if bs.pdf <= 0.0:
+        alive = 0
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+    wo = to_world(frame_d, bs.wo)
+    if bs.delta == 1:
+        # a deterministic direction: follows the live normal and live wi
+        bs_live = bsdf_sample(bsdfs, b, wi_loc, u_lobe, u)
+        wo = to_world(frame, bs_live.wo)
+        beta = wp.cw_mul(beta, bsdf_delta_weight(bsdfs, b, wi_loc, bs_live.wo, bs.lobe)) / bs.pdf
+    else:
+        beta = wp.cw_mul(beta, bsdf_eval(bsdfs, b, wi_loc, to_local(frame, wo))) / bs.pdf
+    medium = medium_after(geo, face, detach_v(wo), medium)
+    depth = depth + 1
+    last_pos = detach_v(x)
+    last_pdf = bs.pdf
+    count_direct = bs.delta
+    return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+
+
+@wp.func
+def sample_start(cam: Camera, opt: Options, pixel: int, s: int):
+    """Random state and primary ray of sample s of a pixel (box filter over the pixel)."""
+    rng = wp.rand_init(int(wp.rand_init(opt.seed, pixel)), s)
+    px = pixel % cam.width
+    py = pixel / cam.width
+    x = float(px) + wp.randf(rng)
+    y = float(py) + wp.randf(rng)
+    o, d = camera_ray(cam, x, y)
+    return o, d, rng
+
+
+@wp.kernel(enable_backward=False)
+def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
+                  opt: Options, image: wp.array(dtype=wp.vec3)):
+    """Forward-only: one thread per pixel from pixel_begin on, all spp samples.
+
+    image: (pixels of this launch,) mean radiance per pixel.
+    """
+    tid = wp.tid()
+    pixel = opt.pixel_begin + tid
+    acc = wp.vec3(0.0)
+    for s in range(opt.spp):
+        o, d, rng = sample_start(cam, opt, pixel, s)
+        beta = wp.vec3(1.0)
+        L = wp.vec3(0.0)
+        medium = cam.medium
+        depth = int(0)
+        alive = int(1)
+        last_pos = o
+        last_pdf = float(0.0)
+        count_direct = int(1)
+        while alive == 1:
+            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng = bounce(
+                geo, bsdfs, bsdfs, media, media, em, opt,
+                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng)
+        acc = acc + L
+    image[tid] = acc / float(opt.spp)
+
+
+@wp.kernel
+def path_kernel(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: Media,
+                em: Emitters, cam: Camera, opt: Options, image: wp.array(dtype=wp.vec3)):
+    """Differentiable: the same estimator, `bounce` unrolled GRAD_MAX_DEPTH times.
+
+    Record on a tape (or launch with adjoint=True) for term (A). The loop over samples is
+    dynamic, which is fine: its body depends only on the sample index and is summed
+    linearly (warp-notes.md). image: (pixels of this launch,).
+    """
+    tid = wp.tid()
+    pixel = opt.pixel_begin + tid
+    acc = wp.vec3(0.0)
+    for s in range(opt.spp):
+        o, d, rng = sample_start(cam, opt, pixel, s)
+        beta = wp.vec3(1.0)
+        L = wp.vec3(0.0)
+        medium = cam.medium
+        depth = int(0)
+        alive = int(1)
+        last_pos = detach_v(o)
+        last_pdf = float(0.0)
+        count_direct = int(1)
+        for k in range(GRAD_MAX_DEPTH):
+            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng = bounce(
+                geo, bsdfs, bsdfs_d, media, media_d, em, opt,
+                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng)
+        acc = acc + L
+    image[tid] = acc / float(opt.spp)

@@ -1,0 +1,24 @@
+"""warp-rte: differentiable volumetric light transport on NVIDIA Warp.
+
+    scene = load_file("scene.xml")
+    img = render(scene, spp=64, seed=0)                      # (H, W, 3) float32
+    d = derivative_image(scene, "fog.sigma_t", spp=64, boundary=False)
+    g = gradient(scene, image_adjoint, ["fog.sigma_t"], spp=64, boundary=False)
+"""
+import warp as _wp
+
+_wp.config.log_level = _wp.LOG_LEVEL_WARNING if hasattr(_wp, "LOG_LEVEL_WARNING") else _wp.config.log_level
+
+from .differentiate import derivative_image, gradient
+from .image_io import read_image, write_image
+from .render import render
+from .scene import ParameterError, Scene
+
+__all__ = ["Scene", "ParameterError", "render", "derivative_image", "gradient",
+           "read_image", "write_image"]
+
+try:  # the loader is its own module; re-export its entry points
+    from .loader import SceneError, load_dict, load_file
+    __all__ += ["SceneError", "load_dict", "load_file"]
+except ImportError:
+    pass

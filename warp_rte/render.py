@@ -1,0 +1,108 @@
+"""Rendering: the forward image, launched as row chunks on a thread pool.
+
+A Warp CPU launch runs on one thread (warp-notes.md), so the film is cut into chunks of
+`CHUNK_ROWS` rows, each launched from a worker thread. The chunking does not depend on
+the number of threads and every sample's random numbers depend only on (seed, pixel,
+sample index), so an image is bit-identical whatever `threads` is.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable
+
+import numpy as np
+import warp as wp
+
+from .kernels.volpath import GRAD_MAX_DEPTH, Options, render_kernel
+from .scene import Scene
+from .upload import DeviceScene
+
+CHUNK_ROWS = 4
+UNLIMITED_DEPTH = 1 << 30
+
+
+def default_threads() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+def make_options(scene: Scene, spp: int, seed: int, pixel_begin: int, differentiable: bool = False) -> Options:
+    """Kernel options for a launch whose thread i renders pixel `pixel_begin + i`."""
+    integ = scene.integrator
+    opt = Options()
+    max_depth = UNLIMITED_DEPTH if integ.max_depth < 0 else int(integ.max_depth)
+    if differentiable:
+        # the gradient kernel unrolls GRAD_MAX_DEPTH scattering events (Mitsuba depth + 1)
+        max_depth = min(max_depth, GRAD_MAX_DEPTH + 1)
+    opt.max_depth = max_depth
+    opt.rr_depth = int(integ.rr_depth)
+    opt.hide_emitters = int(integ.hide_emitters)
+    opt.seed = int(seed)
+    opt.spp = int(spp)
+    opt.pixel_begin = int(pixel_begin)
+    return opt
+
+
+def row_chunks(height: int) -> list[tuple[int, int]]:
+    return [(r, min(r + CHUNK_ROWS, height)) for r in range(0, height, CHUNK_ROWS)]
+
+
+def run_chunks(work: Callable[[int, int], None], chunks: list[tuple[int, int]],
+               threads: int | None, progress: bool, desc: str) -> None:
+    """Call work(begin, end) for every chunk on a pool of `threads` threads."""
+    threads = default_threads() if threads is None else int(threads)
+    if threads < 1:
+        raise ValueError(f"threads must be >= 1, got {threads}")
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(chunks), desc=desc, unit="chunk")
+    try:
+        if threads == 1:
+            for c in chunks:
+                work(*c)
+                if bar is not None:
+                    bar.update(1)
+        else:
+            with ThreadPoolExecutor(max_workers=threads) as pool:
+                futures = [pool.submit(work, *c) for c in chunks]
+                for f in futures:
+                    f.result()
+                    if bar is not None:
+                        bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def check_spp_seed(spp: int, seed: int) -> None:
+    if not isinstance(spp, (int, np.integer)) or spp < 1:
+        raise ValueError(f"spp must be a positive integer, got {spp!r}")
+    if not isinstance(seed, (int, np.integer)) or not (0 <= seed < 2**31):
+        raise ValueError(f"seed must be an integer in [0, 2^31), got {seed!r}")
+
+
+def render(scene: Scene, spp: int | None = None, seed: int = 0, sensor: str | None = None,
+           threads: int | None = None, progress: bool = False, device: str = "cpu") -> np.ndarray:
+    """Render `scene` as seen by `sensor` (default: the first).
+
+    spp: samples per pixel (default: the sensor's sample_count). seed: fixes every random
+    number. Returns linear radiance, numpy float32 of shape (H, W, 3).
+    """
+    ds = DeviceScene(scene, sensor=sensor, device=device)
+    cam = ds.sensor
+    spp = cam.spp if spp is None else spp
+    check_spp_seed(spp, seed)
+    W, H = int(cam.width), int(cam.height)
+    out = np.zeros((H, W, 3), np.float32)
+
+    def work(r0: int, r1: int) -> None:
+        img = wp.zeros((r1 - r0) * W, dtype=wp.vec3, device=device)
+        wp.launch(render_kernel, dim=(r1 - r0) * W, device=device,
+                  inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera,
+                          make_options(scene, spp, seed, r0 * W)],
+                  outputs=[img])
+        out[r0:r1] = img.numpy().reshape(r1 - r0, W, 3)
+
+    run_chunks(work, row_chunks(H), threads, progress, "render")
+    return out

@@ -1,0 +1,365 @@
+"""Scene (numpy) -> Warp arrays and structs for the kernels.
+
+`DeviceScene` holds one scene on one device. Its *parameter arrays* (`param_arrays`, one
+per "<id>.<field>") are the leaves that gradients flow to; `place()` runs the
+scene-setup kernels that turn them into the world-space arrays of `kernels.geometry`,
+`kernels.camera`, `kernels.emitters`, `kernels.media` and `kernels.bsdf` (estimator.md §2,
+data flow in architecture.md §2). Record `place()` on a `wp.Tape` to differentiate poses.
+"""
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .kernels import constants as C
+from .kernels.bsdf import BSDFs
+from .kernels.camera import Camera
+from .kernels.emitters import Emitters
+from .kernels.geometry import Geometry
+from .kernels.media import Media
+from .kernels.placement import place_camera, place_emitters, place_media, place_vertices
+from .scene import Scene
+
+_BSDF_CODE = {"diffuse": C.BSDF_DIFFUSE, "conductor": C.BSDF_CONDUCTOR,
+              "roughconductor": C.BSDF_ROUGHCONDUCTOR, "dielectric": C.BSDF_DIELECTRIC,
+              "roughdielectric": C.BSDF_ROUGHDIELECTRIC, "null": C.BSDF_NULL}
+_EMITTER_CODE = {"area": C.EMITTER_AREA, "point": C.EMITTER_POINT, "spot": C.EMITTER_SPOT,
+                 "constant": C.EMITTER_CONSTANT}
+
+
+def _rgb(v) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    return np.full(3, a[0]) if a.size == 1 else a.reshape(3)
+
+
+def _fov_axis_code(axis: str, aspect: float) -> int:
+    if axis == "smaller":
+        axis = "x" if aspect <= 1.0 else "y"
+    elif axis == "larger":
+        axis = "x" if aspect >= 1.0 else "y"
+    return {"x": 0, "y": 1, "diagonal": 2}[axis]
+
+
+class DeviceScene:
+    """One scene's arrays on `device`.
+
+    param_arrays: {"<id>.<field>": wp.array}, the differentiable leaves, created with
+    requires_grad for the names in `grad_params` (all others without).
+    """
+
+    def __init__(self, scene: Scene, sensor: str | None = None, device: str = "cpu",
+                 grad_params: set[str] | frozenset = frozenset()):
+        self.scene = scene
+        self.device = device
+        self.sensor = scene.sensor(sensor)
+        self.param_arrays: dict[str, wp.array] = {}
+        self._grad = set(grad_params)
+        self._build_media()
+        self._build_bsdfs()
+        self._build_shapes()
+        self._build_emitters()
+        self._build_camera()
+        self.place()
+
+    # ------------------------------------------------------------------ helpers
+    def _arr(self, name: str | None, values, dtype) -> wp.array:
+        """A parameter array (named, so it may get a gradient) or a constant one."""
+        rg = name is not None and name in self._grad
+        a = wp.array(np.asarray(values), dtype=dtype, device=self.device, requires_grad=rg)
+        if name is not None:
+            self.param_arrays[name] = a
+        return a
+
+    def _stacked(self, objs, field, dtype, conv=lambda v: v):
+        """One array over all objects of a kind, e.g. every medium's albedo.
+
+        Differentiable names map to slices of it: "<id>.<field>" -> (array, index).
+        """
+        vals = [conv(getattr(o, field)) for o in objs] if objs else [conv(None)]
+        rg = any(f"{o.id}.{field}" in self._grad for o in objs)
+        a = wp.array(np.asarray(vals), dtype=dtype, device=self.device, requires_grad=rg)
+        for i, o in enumerate(objs):
+            self.slices[f"{o.id}.{field}"] = (a, i)
+        return a
+
+    # ------------------------------------------------------------------ media
+    def _build_media(self) -> None:
+        self.slices: dict[str, tuple[wp.array, int]] = {}
+        media = self.scene.media
+        self.medium_index = {m.id: i for i, m in enumerate(media)}
+        grids, offsets, res, w2g, pivot, major = [], [], [], [], [], []
+        off = 0
+        for m in media:
+            if m.type == "heterogeneous":
+                g = np.asarray(m.density, dtype=np.float32)
+                grids.append(g.reshape(-1))
+                res.append((g.shape[2], g.shape[1], g.shape[0]))
+                offsets.append(off)
+                off += g.size
+                major.append(float(m.scale) * float(g.max()) * 1.0001 + 1e-6)
+            else:
+                offsets.append(0)
+                res.append((1, 1, 1))
+                major.append(float(m.scale) * float(np.max(_rgb(m.sigma_t))))
+            w2g.append(np.linalg.inv(np.asarray(m.to_world, dtype=np.float64)))
+            pivot.append(np.asarray(m.to_world, dtype=np.float64)[:3, 3])
+        dens = np.concatenate(grids) if grids else np.zeros(1, np.float32)
+        M = Media()
+        M.type = wp.array([C.MEDIUM_HOMOGENEOUS if m.type == "homogeneous" else C.MEDIUM_HETEROGENEOUS
+                           for m in media] or [0], dtype=int, device=self.device)
+        M.sigma_t = self._stacked(media, "sigma_t", wp.vec3, lambda v: _rgb(1.0 if v is None else v))
+        M.albedo = self._stacked(media, "albedo", wp.vec3, lambda v: _rgb(0.0 if v is None else v))
+        M.scale = self._stacked(media, "scale", float, lambda v: 1.0 if v is None else float(v))
+        M.phase_type = wp.array([C.PHASE_HG if m.phase.type == "hg" else C.PHASE_ISOTROPIC
+                                 for m in media] or [0], dtype=int, device=self.device)
+        gs = [m.phase.g if m.phase.type == "hg" else 0.0 for m in media] or [0.0]
+        M.g = wp.array(gs, dtype=float, device=self.device,
+                       requires_grad=any(f"{m.id}.g" in self._grad for m in media))
+        for i, m in enumerate(media):
+            self.slices[f"{m.id}.g"] = (M.g, i)
+        M.sample_emitters = wp.array([int(m.sample_emitters) for m in media] or [1], dtype=int,
+                                     device=self.device)
+        M.density = wp.array(dens, dtype=float, device=self.device,
+                             requires_grad=any(f"{m.id}.density" in self._grad for m in media))
+        for i, m in enumerate(media):
+            if m.type == "heterogeneous":
+                self.slices[f"{m.id}.density"] = (M.density, offsets[i])
+        M.grid_offset = wp.array(offsets or [0], dtype=int, device=self.device)
+        M.grid_res = wp.array(res or [(1, 1, 1)], dtype=wp.vec3i, device=self.device)
+        M.majorant = wp.array(major or [1.0], dtype=float, device=self.device)
+        self._media_pose = (
+            wp.array(np.asarray(w2g or [np.eye(4)], np.float32), dtype=wp.mat44, device=self.device),
+            wp.array(np.asarray(pivot or [np.zeros(3)], np.float32), dtype=wp.vec3, device=self.device),
+            self._stacked(media, "translate", wp.vec3, lambda v: np.zeros(3) if v is None else v),
+            self._stacked(media, "rotate", wp.vec3, lambda v: np.zeros(3) if v is None else v),
+        )
+        M.world_to_grid = wp.zeros(max(len(media), 1), dtype=wp.mat44, device=self.device,
+                                   requires_grad=self._media_pose[2].requires_grad or self._media_pose[3].requires_grad)
+        self.media = M
+
+    # ------------------------------------------------------------------ BSDFs
+    def _build_bsdfs(self) -> None:
+        bsdfs = list(self.scene.bsdfs)
+        for sh in self.scene.shapes:        # shapes may hold BSDFs not listed at top level
+            if sh.bsdf is not None and all(sh.bsdf is not b for b in bsdfs):
+                bsdfs.append(sh.bsdf)
+        self.bsdf_list = bsdfs
+        B = BSDFs()
+        dev = self.device
+        B.type = wp.array([_BSDF_CODE[b.type] for b in bsdfs] or [0], dtype=int, device=dev)
+        B.twosided = wp.array([int(b.twosided) for b in bsdfs] or [0], dtype=int, device=dev)
+        B.distribution = wp.array([C.MF_GGX if b.distribution == "ggx" else C.MF_BECKMANN
+                                   for b in bsdfs] or [0], dtype=int, device=dev)
+        B.reflectance = self._stacked(bsdfs, "reflectance", wp.vec3, lambda v: _rgb(0.5 if v is None else v))
+        B.alpha = self._stacked(bsdfs, "alpha", float, lambda v: 0.1 if v is None else float(v))
+        B.eta = self._stacked(bsdfs, "eta", wp.vec3, lambda v: _rgb(1.5 if v is None else v))
+        B.k = self._stacked(bsdfs, "k", wp.vec3, lambda v: _rgb(0.0 if v is None else v))
+        B.specular_reflectance = wp.array([_rgb(b.specular_reflectance) for b in bsdfs] or [np.ones(3)],
+                                          dtype=wp.vec3, device=dev)
+        B.specular_transmittance = wp.array([_rgb(b.specular_transmittance) for b in bsdfs] or [np.ones(3)],
+                                            dtype=wp.vec3, device=dev)
+        self.bsdfs = B
+
+    # ------------------------------------------------------------------ shapes
+    def _build_shapes(self) -> None:
+        shapes = self.scene.shapes
+        dev = self.device
+        bsdf_index = {id(b): i for i, b in enumerate(self.bsdf_list)}
+        verts, normals, faces, vshape, tshape = [], [], [], [], []
+        base = 0
+        smooth, null, emitter, interior, exterior, transition = [], [], [], [], [], []
+        self.vertex_slices: dict[str, tuple[int, int]] = {}
+        for s, sh in enumerate(shapes):
+            v = np.asarray(sh.vertex_positions, np.float64)
+            verts.append(v)
+            normals.append(np.zeros_like(v) if sh.vertex_normals is None else sh.vertex_normals)
+            faces.append(np.asarray(sh.faces, np.int64) + base)
+            vshape.append(np.full(len(v), s))
+            tshape.append(np.full(len(sh.faces), s))
+            self.vertex_slices[sh.id] = (base, base + len(v))
+            base += len(v)
+            smooth.append(int(sh.vertex_normals is not None))
+            null.append(int(sh.bsdf is not None and sh.bsdf.type == "null"))
+            emitter.append(-1)  # filled by _build_emitters
+            interior.append(self.medium_index[sh.interior.id] if sh.interior is not None else -1)
+            exterior.append(self.medium_index[sh.exterior.id] if sh.exterior is not None else -1)
+            transition.append(int(sh.interior is not None or sh.exterior is not None))
+        if not shapes:
+            # wp.Mesh needs a triangle: one far away, degenerate, belonging to no shape's BSDF
+            verts.append(np.full((3, 3), 1e30))
+            normals.append(np.zeros((3, 3)))
+            faces.append(np.array([[0, 1, 2]]))
+            vshape.append(np.zeros(3, int))
+            tshape.append(np.zeros(1, int))
+            smooth, null, emitter, interior, exterior, transition = [0], [1], [-1], [-1], [-1], [0]
+        self._shape_bsdf = [bsdf_index[id(sh.bsdf)] if sh.bsdf is not None else 0 for sh in shapes] or [0]
+        V = np.concatenate(verts)
+        self._base_vertices = self._arr(None, V, wp.vec3)
+        self._base_vertices.requires_grad = any(f"{sh.id}.vertex_positions" in self._grad for sh in shapes)
+        for sh in shapes:
+            self.slices[f"{sh.id}.vertex_positions"] = (self._base_vertices, self.vertex_slices[sh.id][0])
+        self._base_normals = wp.array(np.concatenate(normals), dtype=wp.vec3, device=dev)
+        self._vertex_shape = wp.array(np.concatenate(vshape), dtype=int, device=dev)
+        self._shape_pivot = wp.array(np.asarray([sh.origin for sh in shapes] or [np.zeros(3)]),
+                                     dtype=wp.vec3, device=dev)
+        self._shape_translate = self._stacked(shapes, "translate", wp.vec3, lambda v: np.zeros(3) if v is None else v)
+        self._shape_rotate = self._stacked(shapes, "rotate", wp.vec3, lambda v: np.zeros(3) if v is None else v)
+        F = np.concatenate(faces).astype(np.int32)
+        self.faces_np = F
+        self.tri_shape_np = np.concatenate(tshape).astype(np.int32)
+        rg = self._base_vertices.requires_grad or self._shape_translate.requires_grad or self._shape_rotate.requires_grad
+        G = Geometry()
+        G.vertices = wp.zeros(len(V), dtype=wp.vec3, device=dev, requires_grad=rg)
+        G.normals = wp.zeros(len(V), dtype=wp.vec3, device=dev, requires_grad=rg)
+        G.indices = wp.array(F.reshape(-1), dtype=int, device=dev)
+        G.tri_shape = wp.array(self.tri_shape_np, dtype=int, device=dev)
+        G.shape_bsdf = wp.array(self._shape_bsdf, dtype=int, device=dev)
+        G.shape_interior = wp.array(interior, dtype=int, device=dev)
+        G.shape_exterior = wp.array(exterior, dtype=int, device=dev)
+        G.shape_smooth = wp.array(smooth, dtype=int, device=dev)
+        G.shape_null = wp.array(null, dtype=int, device=dev)
+        G.shape_transition = wp.array(transition, dtype=int, device=dev)
+        finite = V[np.all(np.abs(V) < 1e29, axis=1)]
+        G.scene_scale = float(np.max(np.abs(finite))) if len(finite) else 1.0
+        self._shape_emitter = emitter
+        self.geometry = G
+        self.mesh: wp.Mesh | None = None
+
+    # ------------------------------------------------------------------ emitters
+    def _build_emitters(self) -> None:
+        ems = self.scene.emitters
+        dev = self.device
+        shape_index = {id(sh): i for i, sh in enumerate(self.scene.shapes)}
+        tri_begin, tri_end, tri_face, tri_cdf, area = [], [], [], [], []
+        base_pos, base_frame = [], []
+        env = -1
+        V = self._world_vertices_np()
+        for e, em in enumerate(ems):
+            b = len(tri_face)
+            if em.type == "area":
+                s = shape_index[id(em.shape)]
+                self._shape_emitter[s] = e
+                fs = np.nonzero(self.tri_shape_np == s)[0]
+                tri = V[self.faces_np[fs]]
+                a = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+                tri_face.extend(fs.tolist())
+                cdf = np.cumsum(a) / a.sum()
+                cdf[-1] = 1.0
+                tri_cdf.extend(cdf.tolist())
+                area.append(a.sum())
+            else:
+                area.append(0.0)
+            if em.type == "constant":
+                env = e
+            tri_begin.append(b)
+            tri_end.append(len(tri_face))
+            M = np.asarray(em.to_world, dtype=np.float64)
+            base_pos.append(M[:3, 3])
+            fr = M[:3, :3] / np.maximum(np.linalg.norm(M[:3, :3], axis=0), 1e-30)
+            base_frame.append(fr)
+        self.geometry.shape_emitter = wp.array(self._shape_emitter, dtype=int, device=dev)
+        E = Emitters()
+        E.count = len(ems)
+        E.env = env
+        E.type = wp.array([_EMITTER_CODE[e.type] for e in ems] or [0], dtype=int, device=dev)
+        for e in ems:   # one differentiable RGB per emitter: radiance or intensity
+            e._rgb_field = "intensity" if e.type in ("point", "spot") else "radiance"
+        vals = [_rgb(getattr(e, e._rgb_field)) for e in ems] or [np.zeros(3)]
+        E.radiance = wp.array(np.asarray(vals), dtype=wp.vec3, device=dev,
+                              requires_grad=any(f"{e.id}.{e._rgb_field}" in self._grad for e in ems))
+        for i, e in enumerate(ems):
+            self.slices[f"{e.id}.{e._rgb_field}"] = (E.radiance, i)
+        E.tri_begin = wp.array(tri_begin or [0], dtype=int, device=dev)
+        E.tri_end = wp.array(tri_end or [0], dtype=int, device=dev)
+        E.tri_face = wp.array(tri_face or [0], dtype=int, device=dev)
+        E.tri_cdf = wp.array(tri_cdf or [1.0], dtype=float, device=dev)
+        E.area = wp.array(area or [0.0], dtype=float, device=dev)
+        self._emitter_pose = (
+            wp.array(np.asarray(base_pos or [np.zeros(3)]), dtype=wp.vec3, device=dev),
+            wp.array(np.asarray(base_frame or [np.eye(3)]), dtype=wp.mat33, device=dev),
+            self._stacked(ems, "translate", wp.vec3, lambda v: np.zeros(3) if v is None else v),
+            self._stacked(ems, "rotate", wp.vec3, lambda v: np.zeros(3) if v is None else v),
+            self._stacked(ems, "cutoff_angle", float, lambda v: 20.0 if v is None else float(v)),
+            wp.array([float(e.beam_width if e.beam_width is not None else 0.75 * e.cutoff_angle)
+                      for e in ems] or [15.0], dtype=float, device=dev,
+                     requires_grad=any(f"{e.id}.beam_width" in self._grad for e in ems)),
+        )
+        for i, e in enumerate(ems):
+            self.slices[f"{e.id}.beam_width"] = (self._emitter_pose[5], i)
+        n = max(len(ems), 1)
+        rg = any(a.requires_grad for a in self._emitter_pose[2:])
+        E.position = wp.zeros(n, dtype=wp.vec3, device=dev, requires_grad=rg)
+        E.frame = wp.zeros(n, dtype=wp.mat33, device=dev, requires_grad=rg)
+        E.cutoff = wp.zeros(n, dtype=float, device=dev, requires_grad=rg)
+        E.beam_width = wp.zeros(n, dtype=float, device=dev, requires_grad=rg)
+        self.emitters = E
+
+    def _world_vertices_np(self) -> np.ndarray:
+        """World vertices with the current poses (numpy), for emitter area tables."""
+        from .transforms import rodrigues
+        out = []
+        for sh in self.scene.shapes:
+            R = rodrigues(np.asarray(sh.rotate, np.float64))
+            c = np.asarray(sh.origin, np.float64)
+            out.append((np.asarray(sh.vertex_positions) - c) @ R.T + c + sh.translate)
+        return np.concatenate(out) if out else np.full((3, 3), 1e30)
+
+    # ------------------------------------------------------------------ camera
+    def _build_camera(self) -> None:
+        s = self.sensor
+        dev = self.device
+        cam = Camera()
+        cam.width = int(s.width)
+        cam.height = int(s.height)
+        cam.medium = self.medium_index[s.medium.id] if s.medium is not None else -1
+        cam.near_clip = float(s.near_clip)
+        names = [f"{s.id}.fov", f"{s.id}.translate", f"{s.id}.rotate"]
+        self._cam_fov = self._arr(names[0], [float(s.fov)], float)
+        self._cam_translate = self._arr(names[1], [np.asarray(s.translate)], wp.vec3)
+        self._cam_rotate = self._arr(names[2], [np.asarray(s.rotate)], wp.vec3)
+        cam.frame = wp.zeros(4, dtype=wp.vec3, device=dev,
+                             requires_grad=any(n in self._grad for n in names))
+        self.camera = cam
+
+    # ------------------------------------------------------------------ placement
+    def place(self) -> None:
+        """Run the scene-setup kernels (record on a tape to differentiate poses)."""
+        dev = self.device
+        G = self.geometry
+        wp.launch(place_vertices, dim=len(G.vertices), device=dev,
+                  inputs=[self._base_vertices, self._base_normals, self._vertex_shape,
+                          self._shape_pivot, self._shape_translate, self._shape_rotate],
+                  outputs=[G.vertices, G.normals])
+        if self.mesh is None:
+            self.mesh = wp.Mesh(points=G.vertices, indices=G.indices)
+        else:
+            self.mesh.refit()
+        G.mesh = self.mesh.id
+        E = self.emitters
+        wp.launch(place_emitters, dim=len(E.position), device=dev,
+                  inputs=list(self._emitter_pose), outputs=[E.position, E.frame, E.cutoff, E.beam_width])
+        M = self.media
+        wp.launch(place_media, dim=len(M.world_to_grid), device=dev,
+                  inputs=list(self._media_pose), outputs=[M.world_to_grid])
+        s = self.sensor
+        aspect = s.width / s.height
+        wp.launch(place_camera, dim=1, device=dev,
+                  inputs=[wp.mat44(*np.asarray(s.to_world, np.float32).reshape(-1)), aspect,
+                          _fov_axis_code(s.fov_axis, aspect), self._cam_fov, self._cam_translate,
+                          self._cam_rotate],
+                  outputs=[self.camera.frame])
+
+    # ------------------------------------------------------------------ gradients
+    def leaf(self, name: str) -> tuple[wp.array, int, int]:
+        """(array, first element, element count) holding parameter `name`."""
+        if name in self.param_arrays:
+            a = self.param_arrays[name]
+            return a, 0, len(a)
+        a, i = self.slices[name]
+        if name.endswith(".vertex_positions"):
+            b, e = self.vertex_slices[name.rsplit(".", 1)[0]]
+            return a, b, e - b
+        if name.endswith(".density"):
+            m = self.scene.media[[x.id for x in self.scene.media].index(name.rsplit(".", 1)[0])]
+            return a, i, int(np.asarray(m.density).size)
+        return a, i, 1
