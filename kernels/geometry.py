@@ -23,7 +23,7 @@ class Geometry:
     shape_smooth: wp.array(dtype=int)     # (S,) 1: interpolate vertex normals
     shape_null: wp.array(dtype=int)       # (S,) 1: null BSDF, an index-matched interface
     shape_transition: wp.array(dtype=int) # (S,) 1: interior or exterior medium is set
-    scene_scale: float                    # bounding-box extent, sets ray offsets
+    scene_scale: float                    # bounding-box extent, sets float tolerances
 
 
 @wp.func
@@ -96,22 +96,25 @@ def shading_normal(geo: Geometry, face: int, b1: float, b2: float) -> wp.vec3:
 
 
 @wp.func
-def ray_offset(geo: Geometry, x: wp.vec3) -> float:
-    """Length by which rays spawned at x are advanced, to avoid re-hitting their surface."""
-    m = wp.max(wp.max(wp.abs(x[0]), wp.abs(x[1])), wp.abs(x[2]))
-    return 1.0e-5 * (geo.scene_scale + m)
-
-
-@wp.func
-def find_face(geo: Geometry, o: wp.vec3, d: wp.vec3, t_min: float, t_max: float):
-    """First triangle along o + t d with t in (t_min, t_max): (face or -1, t). Not differentiable."""
-    start = o + t_min * d
-    q = wp.mesh_query_ray(geo.mesh, start, d, t_max - t_min)
+def find_face(geo: Geometry, o: wp.vec3, d: wp.vec3, t_min: float, t_max: float, skip_face: int):
+    """First triangle along o + t d with t in (t_min, t_max), other than `skip_face` (the
+    surface the ray starts on; a ray meets a planar triangle once, so skipping it is exact).
+    Returns (face or -1, t). Not differentiable: the caller recomputes t from the vertices.
+    """
     face = int(-1)
     t = float(t_max)
-    if q.result:
-        face = q.face
-        t = t_min + q.t
+    start = t_min
+    searching = int(1)
+    while searching == 1:
+        q = wp.mesh_query_ray(geo.mesh, o + start * d, d, t_max - start)
+        searching = 0
+        if q.result:
+            if q.face == skip_face:
+                start = start + q.t + 1.0e-7 * (geo.scene_scale + start + q.t)
+                searching = 1
+            else:
+                face = q.face
+                t = start + q.t
     return face, t
 
 

@@ -131,9 +131,12 @@ def segment_log_weight(media: Media, media_d: Media, m: int, o: wp.vec3, d: wp.v
 
 @wp.func
 def walk(geo: Geometry, media: Media, media_d: Media,
-         o: wp.vec3, d: wp.vec3, medium: int, t_start: float, t_max: float, sampled: int,
+         o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
          rng: wp.uint32):
-    """Follow the ray o + t d from t_start through index-matched (null) interfaces.
+    """Follow the ray o + t d from t = 0 through index-matched (null) interfaces.
+
+    start_face: the triangle the origin lies on (-1 for a point inside a medium); it is
+    never hit again, and crossed interfaces likewise.
 
     sampled = 1: free-flight sampling; stops at a real collision in a medium, at the first
                  non-null surface, or on escaping.
@@ -145,13 +148,14 @@ def walk(geo: Geometry, media: Media, media_d: Media,
     d_d = detach_v(d)
     logw = wp.vec3(0.0)
     outcome = int(-1)
-    t_cur = t_start           # detached distance of the current segment's start
+    t_cur = float(0.0)        # detached distance of the current segment's start
     prev_face = int(-1)       # face the current segment starts on (-1: the ray's origin)
+    skip = start_face
     face_out = int(-1)
     t_out = float(t_max)
     n_cross = int(0)
     while outcome < 0:
-        face, t_hit = find_face(geo, o_d, d_d, t_cur + 1.0e-4 * (1.0 + t_cur), t_max)
+        face, t_hit = find_face(geo, o_d, d_d, t_cur, t_max, skip)
         t_end = t_hit           # detached end of this segment
         if face < 0 and sampled == 1:
             t_end = 1.0e30
@@ -159,7 +163,7 @@ def walk(geo: Geometry, media: Media, media_d: Media,
         if face >= 0:
             hit_null = geo.shape_null[geo.tri_shape[face]]
         # live distances of the segment's ends (spatial form: measured from the live origin)
-        t0 = float(t_start)
+        t0 = float(0.0)
         if prev_face >= 0:
             t0 = face_distance(geo, prev_face, o, d)
         t1 = float(t_max)
@@ -232,6 +236,7 @@ def walk(geo: Geometry, media: Media, media_d: Media,
                 medium = medium_after(geo, face, d_d, medium)
                 t_cur = t_hit
                 prev_face = face
+                skip = face
                 n_cross = n_cross + 1
                 if n_cross > 1024:
                     outcome = WALK_SURFACE     # a degenerate ray stuck in coplanar faces

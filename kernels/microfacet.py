@@ -28,7 +28,7 @@ def microfacet_D(distribution: int, alpha: float, m: wp.vec3) -> float:
     a = clamp_alpha(alpha)
     a2 = a * a
     upper = m[2] > 0.0
-    ms = wp.where(upper, m, wp.vec3(0.0, 0.0, 1.0))    # evaluate on a safe normal below
+    ms = wp.where(upper, m, wp.vec3(0.0, 0.0, 1.0))    # m.z <= 0: a finite stand-in, result discarded
     cos2 = wp.max(ms[2] * ms[2], 1.0e-8)
     xy2 = ms[0] * ms[0] + ms[1] * ms[1]
     result = float(0.0)
@@ -44,14 +44,14 @@ def microfacet_D(distribution: int, alpha: float, m: wp.vec3) -> float:
 def microfacet_G1(distribution: int, alpha: float, v: wp.vec3, m: wp.vec3) -> float:
     """Smith masking G1(v, m); 0 when v sees the back of m (v·m and v.z differ in sign).
 
-    GGX: 2 / (1 + sqrt(1 + α² tan²θv)); Beckmann: Mitsuba's rational fit in a = 1/(α tanθv)."""
+    GGX: 2 / (1 + sqrt(1 + α² tan²θv)); Beckmann: Mitsuba's rational fit in c = 1/(α tanθv)."""
     a = clamp_alpha(alpha)
     xy_alpha2 = a * a * (v[0] * v[0] + v[1] * v[1])
     tan_alpha2 = xy_alpha2 / wp.max(v[2] * v[2], 1.0e-12)
     result = float(1.0)
     if distribution == MF_BECKMANN:
-        b = 1.0 / wp.sqrt(wp.max(tan_alpha2, 1.0e-12))
-        result = wp.where(b >= 1.6, 1.0, (3.535 * b + 2.181 * b * b) / (1.0 + 2.276 * b + 2.577 * b * b))
+        c = 1.0 / wp.sqrt(wp.max(tan_alpha2, 1.0e-12))
+        result = wp.where(c >= 1.6, 1.0, (3.535 * c + 2.181 * c * c) / (1.0 + 2.276 * c + 2.577 * c * c))
     else:
         result = 2.0 / (1.0 + wp.sqrt(1.0 + tan_alpha2))
     result = wp.where(xy_alpha2 == 0.0, 1.0, result)        # normal incidence: no masking

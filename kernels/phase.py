@@ -38,7 +38,8 @@ def phase_sample(phase_type: int, g: float, wi: wp.vec3, u: wp.vec2) -> wp.vec3:
         # Inverse CDF of HG in cos θ, θ measured from the forward direction -wi. With
         # ξ = 2 u0 - 1, Mitsuba's (1 + g² - ((1 - g²) / (1 + g ξ))²) / (2g) equals
         #     cos θ = (ξ (1 + g²) + g (3 + ξ² + g² (ξ² - 1)) / 2) / (1 + g ξ)²,
-        # which has no 1/g and tends to the uniform ξ as g -> 0.
+        # which has no 1/g and tends to the uniform ξ as g -> 0. (At g = 0 exactly, Mitsuba
+        # switches to cos θ = -ξ: the mirror image, equally uniform.)
         xi = 2.0 * u[0] - 1.0
         d = 1.0 + g * xi
         cos_theta = (xi * (1.0 + g * g) + 0.5 * g * (3.0 + xi * xi + g * g * (xi * xi - 1.0))) / (d * d)

@@ -16,7 +16,7 @@ from .autodiff import detach_f, detach_v
 from .bsdf import BSDFs, bsdf_delta_weight, bsdf_eval, bsdf_pdf, bsdf_sample
 from .camera import Camera, camera_ray
 from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
-from .geometry import Geometry, medium_after, ray_offset, ray_triangle, face_normal, shading_normal
+from .geometry import Geometry, face_normal, medium_after, ray_triangle, shading_normal
 from .media import WALK_ESCAPED, WALK_MEDIUM, WALK_REACHED, WALK_SURFACE, Media, sigma_t_at, walk
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local, to_world
@@ -38,11 +38,11 @@ class Options:
 
 @wp.func
 def transmittance(geo: Geometry, media: Media, media_d: Media, x: wp.vec3, w: wp.vec3,
-                  dist: float, medium: int, rng: wp.uint32):
-    """Transmittance from x along w over `dist` (through null interfaces): (T (RGB), rng)."""
-    t_min = ray_offset(geo, detach_v(x))
-    outcome, face, t, m, logw, rng = walk(geo, media, media_d, x, w, medium, t_min,
-                                          dist * (1.0 - 1.0e-4), 0, rng)
+                  dist: float, medium: int, x_face: int, rng: wp.uint32):
+    """Transmittance from x (on triangle x_face, or -1) along w over `dist`, through null
+    interfaces: (T (RGB), rng)."""
+    outcome, face, t, m, logw, rng = walk(geo, media, media_d, x, w, medium, x_face,
+                                          dist * (1.0 - 1.0e-5), 0, rng)
     T = wp.vec3(0.0)
     if outcome == WALK_REACHED:
         T = wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
@@ -53,16 +53,18 @@ def transmittance(geo: Geometry, media: Media, media_d: Media, x: wp.vec3, w: wp
 def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: Media,
            em: Emitters, opt: Options,
            o: wp.vec3, d: wp.vec3, beta: wp.vec3, L: wp.vec3, medium: int, depth: int,
-           alive: int, last_pos: wp.vec3, last_pdf: float, count_direct: int, rng: wp.uint32):
+           alive: int, last_pos: wp.vec3, last_pdf: float, count_direct: int, o_face: int,
+           rng: wp.uint32):
     """One step of the path: from the ray (o, d) to the next scattering event and past it.
 
     Path state: throughput `beta`, radiance `L` gathered so far, current `medium`, Mitsuba
     `depth`, and, for MIS of emitters hit later, the last scattering position and
-    direction pdf (`count_direct`: 1 when an emitter hit is not also found by NEE).
+    direction pdf (`count_direct`: 1 when an emitter hit is not also found by NEE), and the
+    triangle the ray starts on (`o_face`, -1 in a medium or at the camera).
     Returns the updated state in the same order.
     """
     if alive == 0:
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
 
     # ---------------- Russian roulette (Mitsuba: q = min(max β, 0.95) past rr_depth)
     if depth > opt.rr_depth:
@@ -74,13 +76,10 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
     if depth >= opt.max_depth:
         alive = 0
     if alive == 0:
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
 
     # ---------------- free flight to the next event (through null interfaces)
-    t_min = float(0.0)
-    if depth > 0:
-        t_min = ray_offset(geo, detach_v(o))
-    outcome, face, t_d, medium, logw, rng = walk(geo, media, media_d, o, d, medium, t_min,
+    outcome, face, t_d, medium, logw, rng = walk(geo, media, media_d, o, d, medium, o_face,
                                                  1.0e30, 1, rng)
     beta = wp.cw_mul(beta, wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2])))
     wi_view = -d                                   # toward the previous vertex
@@ -96,7 +95,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
                 mis = power_heuristic(last_pdf, environment_pdf(em))
             L = L + wp.cw_mul(beta, em.radiance[em.env]) * mis
         alive = 0
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
 
     if outcome == WALK_MEDIUM:
         # ---------------- real collision in a medium: weight σs(x) (the walk gave T / p)
@@ -106,7 +105,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
         depth = depth + 1
         if depth >= opt.max_depth:
             alive = 0
-            return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+            return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
         g = media.g[medium]
         g_d = media_d.g[medium]
         ptype = media.phase_type[medium]
@@ -114,7 +113,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
         if media.sample_emitters[medium] == 1:
             wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
             if le_w[0] + le_w[1] + le_w[2] > 0.0:
-                T, rng = transmittance(geo, media, media_d, x, wl, dist, medium, rng)
+                T, rng = transmittance(geo, media, media_d, x, wl, dist, medium, -1, rng)
                 fp = phase_eval(ptype, g, wi_view, wl)
                 mis = float(1.0)
                 if pdf_l > 0.0:
@@ -128,7 +127,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
         last_pos = detach_v(x)
         last_pdf = pdf_p
         count_direct = 0
-        return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+        return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, -1, rng
 
     # ---------------- surface: recompute the hit from the live vertices
     t, b1, b2 = ray_triangle(o, d, geo.vertices[geo.indices[3 * face + 0]],
@@ -161,7 +160,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
         f = bsdf_eval(bsdfs, b, wi_loc, wl_loc)
         if le_w[0] + le_w[1] + le_w[2] > 0.0 and f[0] + f[1] + f[2] > 0.0:
             T, rng = transmittance(geo, media, media_d, x, wl, dist,
-                                   medium_after(geo, face, detach_v(wl), medium), rng)
+                                   medium_after(geo, face, detach_v(wl), medium), face, rng)
             mis = float(1.0)
             if pdf_l > 0.0:
                 mis = power_heuristic(pdf_l, bsdf_pdf(bsdfs_d, b, wi_loc_d, detach_v(wl_loc)))
@@ -173,7 +172,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
     bs = bsdf_sample(bsdfs_d, b, wi_loc_d, u_lobe, u)
     if bs.pdf <= 0.0:
         alive = 0
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
     wo = to_world(frame_d, bs.wo)
     if bs.delta == 1:
         # a deterministic direction: follows the live normal and live wi
@@ -187,7 +186,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
     last_pos = detach_v(x)
     last_pdf = bs.pdf
     count_direct = bs.delta
-    return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng
+    return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, face, rng
 
 
 @wp.func
@@ -222,10 +221,11 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
         last_pos = o
         last_pdf = float(0.0)
         count_direct = int(1)
+        o_face = int(-1)
         while alive == 1:
-            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng = bounce(
+            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng = bounce(
                 geo, bsdfs, bsdfs, media, media, em, opt,
-                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng)
+                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
         acc = acc + L
     image[tid] = acc / float(opt.spp)
 
@@ -252,9 +252,10 @@ def path_kernel(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media
         last_pos = detach_v(o)
         last_pdf = float(0.0)
         count_direct = int(1)
+        o_face = int(-1)
         for k in range(GRAD_MAX_DEPTH):
-            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng = bounce(
+            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng = bounce(
                 geo, bsdfs, bsdfs_d, media, media_d, em, opt,
-                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, rng)
+                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
         acc = acc + L
     image[tid] = acc / float(opt.spp)

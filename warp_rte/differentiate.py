@@ -129,20 +129,20 @@ class Differentiator:
     def leaf_gradients(self, live_adjoints: dict[int, np.ndarray]) -> dict[str, np.ndarray | float]:
         """Carry adjoints of the live arrays (by id) to the parameters, through the tape."""
         self.tape.zero()
-        for arrs in self._live_arrays():
-            if id(arrs) in live_adjoints:
-                arrs.grad.assign(live_adjoints[id(arrs)])
+        for live in self._live_arrays():
+            if id(live) in live_adjoints:
+                live.grad.assign(live_adjoints[id(live)])
         self.tape.backward()
-        out: dict[str, np.ndarray | float] = {}
-        for name in self.params:
-            a, i0, count = self.ds.leaf(name)
-            grad = a.grad.numpy()[i0:i0 + count]
-            value = self.scene.params[name]
-            if np.ndim(value) == 0:
-                out[name] = float(np.sum(grad))        # a scalar stored as RGB: sum channels
-            else:
-                out[name] = grad.reshape(np.shape(value)).astype(np.float64)
-        return out
+        return {name: self.extract(name, self.ds.leaf(name)[0].grad.numpy()) for name in self.params}
+
+    def extract(self, name: str, leaf_grad: np.ndarray) -> np.ndarray | float:
+        """The gradient of parameter `name`, shaped like its value, from its array's gradient."""
+        _, i0, count = self.ds.leaf(name)
+        grad = leaf_grad[i0:i0 + count]
+        value = self.scene.params[name]
+        if np.ndim(value) == 0:
+            return float(np.sum(grad))        # a scalar stored as RGB: sum the channels
+        return grad.reshape(np.shape(value)).astype(np.float64)
 
     def _live_arrays(self):
         for s in (self.ds.geometry, self.ds.bsdfs, self.ds.media, self.ds.emitters, self.ds.camera):
@@ -206,6 +206,7 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
     if direction.shape != np.shape(value):
         raise ValueError(f"direction has shape {direction.shape}; {param} has shape {np.shape(value)}")
     D = Differentiator(scene, [param], spp, seed, sensor, threads, device)
+    leaf = D.ds.leaf(param)[0]
     n_pix = D.W * D.H
     out = np.zeros((n_pix, 3), np.float32)
     batch = 4 * D.threads
@@ -231,8 +232,12 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
                     work(k, p, c)
             else:
                 list(pool.map(lambda a: work(*a), [(k, p, c) for k, (p, c) in enumerate(part)]))
-            for k, (p, c) in enumerate(part):   # through the setup tape, serially
-                g = D.leaf_gradients({id(live): a.numpy() for live, a in bufs[k].pairs()})[param]
+            for k, (p, c) in enumerate(part):
+                grads = {id(live): a.numpy() for live, a in bufs[k].pairs()}
+                if id(leaf) in grads:       # a parameter the path kernel reads directly
+                    g = D.extract(param, grads[id(leaf)])
+                else:                       # a pose: through the setup tape, serially
+                    g = D.leaf_gradients(grads)[param]
                 out[p, c] = float(np.sum(np.asarray(g) * direction))
             if bar is not None:
                 bar.update(len(part))

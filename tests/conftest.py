@@ -1,0 +1,53 @@
+"""Shared test helpers: reference data, tile statistics, Warp settings."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import warp as wp
+
+DATA = Path(__file__).parent / "data"
+REFS = DATA / "refs"
+
+# Catches a kernel that writes an array after reading it, which breaks adjoints
+# (warp-notes.md).
+wp.config.verify_autograd_array_access = True
+
+
+def ref(name: str) -> np.ndarray:
+    """A reference array from ../shared/refs (copied into tests/data/refs), (64, 64)."""
+    return np.load(REFS / f"{name}.npy").astype(np.float64)
+
+
+def tile_sums(a: np.ndarray, tile: int = 8) -> np.ndarray:
+    """Sums over tile x tile blocks of an (H, W) array."""
+    H, W = a.shape
+    return a.reshape(H // tile, tile, W // tile, tile).sum(axis=(1, 3))
+
+
+def batch_mean_and_stderr(batches: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and per-pixel standard error of the mean over independent batches."""
+    b = np.asarray(batches, dtype=np.float64)
+    return b.mean(axis=0), b.std(axis=0, ddof=1) / np.sqrt(len(b))
+
+
+def tile_z(ours: np.ndarray, ours_se: np.ndarray, theirs: np.ndarray, theirs_se: np.ndarray) -> np.ndarray:
+    """z-scores of 8x8-tile sums, with both standard errors combined (pixels independent)."""
+    var = tile_sums(ours_se ** 2) + tile_sums(theirs_se ** 2)
+    diff = tile_sums(ours) - tile_sums(theirs)
+    z = np.zeros_like(diff)
+    nz = var > 0
+    z[nz] = diff[nz] / np.sqrt(var[nz])
+    assert np.all(diff[~nz] == 0), "tiles without variance must agree exactly"
+    return z
+
+
+def sum_z(ours: np.ndarray, ours_se: np.ndarray, theirs: np.ndarray, theirs_se: np.ndarray) -> float:
+    """z-score of the image sums."""
+    return float((ours.sum() - theirs.sum()) / np.sqrt((ours_se ** 2).sum() + (theirs_se ** 2).sum()))
+
+
+@pytest.fixture(scope="session")
+def refs_dir() -> Path:
+    return REFS
