@@ -242,7 +242,9 @@ def bsdf_sample(b: BSDFs, i: int, wi_in: wp.vec3, u_lobe: float, u: wp.vec2) -> 
             refracted = dielectric and u_lobe > f
             wo = wp.where(refracted, refract(wi, m, cos_theta_t, eta_ti), reflect(wi, m))
             lobe = wp.where(refracted, LOBE_TRANSMISSION, LOBE_REFLECTION)
-            # a reflection leaving on the far side (or a refraction staying) has weight 0 in Mitsuba
+            # pdf = bsdf_pdf(wi, wo): the same m, F and Jacobian, recomputed from (wi, wo).
+            # A reflection leaving on the far side (or a refraction staying) has weight 0 in
+            # Mitsuba: a failed sample.
             crossed = wi[2] * wo[2] < 0.0
             value, pdf_wo = bsdf_eval_pdf(b, i, wi_in, flip_z(wo, s))
             pdf = wp.where(crossed == refracted and wo[2] != 0.0, pdf_wo, 0.0)

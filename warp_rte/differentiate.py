@@ -109,22 +109,24 @@ class Differentiator:
         self.bsdfs_d = _struct_view(self.ds.bsdfs, False)[0]
         self.media_d = _struct_view(self.ds.media, False)[0]
 
-    def adjoint_launch(self, p0: int, p1: int, adj_image: np.ndarray, buf: _Adjoints) -> None:
-        """Add ∂(Σ adj_image · I)/∂(live arrays) of pixels [p0, p1) into `buf`.
+    def adjoint_launch(self, p0: int, p1: int, buf: _Adjoints):
+        """A recorded reverse-mode launch of the path kernel over pixels [p0, p1).
 
-        adj_image: (p1 - p0, 3) float32.
+        Launching it adds ∂(Σ adj_image · I)/∂(live arrays) into `buf`'s gradients.
+        Returns (launch, opt, adj_image): `adj_image` ((p1 - p0,) vec3) may be refilled and
+        `opt.pixel_begin` moved (then `launch.set_param_by_name("opt", opt)`) between launches.
         """
         ds = self.ds
         n = p1 - p0
         opt = make_options(self.scene, self.spp, self.seed, p0, differentiable=True)
         img = wp.zeros(n, dtype=wp.vec3, device=self.device)
-        adj_img = wp.array(np.ascontiguousarray(adj_image, dtype=np.float32), dtype=wp.vec3,
-                           device=self.device)
+        adj_img = wp.zeros(n, dtype=wp.vec3, device=self.device)
         g, b, m, e, c = buf.structs
         args = [g, b, self.bsdfs_d, m, self.media_d, e, c, opt]
         # struct adjoints go to the .grad of the structs' own arrays (see _struct_view)
-        wp.launch(path_kernel, dim=n, device=self.device, inputs=args, outputs=[img],
-                  adj_inputs=args, adj_outputs=[adj_img], adjoint=True)
+        launch = wp.launch(path_kernel, dim=n, device=self.device, inputs=args, outputs=[img],
+                           adj_inputs=args, adj_outputs=[adj_img], adjoint=True, record_cmd=True)
+        return launch, opt, adj_img
 
     def leaf_gradients(self, live_adjoints: dict[int, np.ndarray]) -> dict[str, np.ndarray | float]:
         """Carry adjoints of the live arrays (by id) to the parameters, through the tape."""
@@ -174,7 +176,10 @@ def gradient(scene: Scene, image_adjoint: np.ndarray, params: Sequence[str],
 
     def work(p0: int, p1: int) -> None:
         buf = _Adjoints(D.ds)
-        D.adjoint_launch(p0, p1, flat[p0:p1], buf)
+        if np.any(flat[p0:p1] != 0):         # rows without adjoint contribute nothing
+            launch, _, adj_img = D.adjoint_launch(p0, p1, buf)
+            adj_img.assign(flat[p0:p1])
+            launch.launch()
         bufs[p0] = buf
 
     run_chunks(work, chunks, threads, progress, "gradient")
@@ -212,6 +217,8 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
     batch = 4 * D.threads
     pool = ThreadPoolExecutor(max_workers=D.threads) if D.threads > 1 else None
     bufs = [_Adjoints(D.ds) for _ in range(batch)]
+    launches = [D.adjoint_launch(0, 1, buf) for buf in bufs]
+    unit = np.eye(3, dtype=np.float32)
     jobs = [(p, c) for p in range(n_pix) for c in range(3)]
     bar = None
     if progress:
@@ -219,10 +226,12 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
         bar = tqdm(total=len(jobs), desc="derivative image", unit="px·ch")
 
     def work(k: int, p: int, c: int) -> None:
+        launch, opt, adj_img = launches[k]
         bufs[k].zero()
-        e = np.zeros((1, 3), np.float32)
-        e[0, c] = 1.0
-        D.adjoint_launch(p, p + 1, e, bufs[k])
+        adj_img.assign(unit[c:c + 1])
+        opt.pixel_begin = p
+        launch.set_param_by_name("opt", opt)
+        launch.launch()
 
     try:
         for j0 in range(0, len(jobs), batch):

@@ -19,7 +19,8 @@ Plugins, with Mitsuba's meaning and defaults:
   `isotropic`, `hg` (Mitsuba's default g = 0.8).
 - emitters `area`, `point`, `spot`, `constant`; sensor `perspective` with film `hdrfilm`,
   rfilter `box`, and any Mitsuba sampler (`sample_count` -> Sensor.spp); integrators
-  `volpath`, `prbvolpath`, `path`. No integrator means Mitsuba's default, `path`.
+  `volpath`, `prbvolpath`, `path`. No integrator means `path` with Mitsuba's defaults (what
+  Mitsuba 3's scene instantiated when none was given; 3.9.1's `mi.render` refuses instead).
 
 Accepted but without effect here (the output is always float RGB from this renderer's own
 random numbers): film `pixel_format`, `component_format`, `file_format`, `sample_border`,
@@ -531,7 +532,7 @@ class _Props:
 class _Builder:
     def __init__(self, source: str, base_dir: Path, lines: dict[tuple, int] | None):
         self.source, self.base_dir, self.lines = source, base_dir, lines
-        self.scene_ = Scene(source=source)
+        self.result = Scene(source=source)
         self.index: dict[str, tuple[dict, tuple]] = {}    # explicit id -> (dict, path)
         self.built: dict[str, Any] = {}                   # explicit id -> object
         self.claimed: dict[str, tuple] = {}               # every id in use -> path
@@ -565,12 +566,12 @@ class _Builder:
                 if have_integrator:
                     raise SceneError(f"{self.where(path)}: a second integrator")
                 have_integrator = True
-                self.scene_.integrator = self.build(v, path, v.get("id", key))
+                self.result.integrator = self.build(v, path, v.get("id", key))
             else:
                 self.build(v, path, v.get("id", key))
         if not have_integrator:
-            self.scene_.integrator = Integrator(type="path")
-        return self.scene_
+            self.result.integrator = Integrator(type="path")
+        return self.result
 
     def collect_ids(self, d: dict, path: tuple) -> None:
         for key, v in d.items():
@@ -597,8 +598,11 @@ class _Builder:
             if v["id"] not in self.index:
                 raise SceneError(f"{self.where(path)}: ref to an unknown id '{v['id']}' "
                                  f"(ids: {', '.join(self.index)})")
-            target = self.index[v["id"]][0]
-            return self.kind(target, self.index[v["id"]][1])
+            kind = self.kind(*self.index[v["id"]])
+            if kind not in _REFERABLE:
+                raise SceneError(f"{self.where(path)}: a ref can name a bsdf or a medium; "
+                                 f"'{v['id']}' is a {kind}")
+            return kind
         if v["type"] not in _KIND_OF:
             raise SceneError(f"{self.where(path)}: unknown plugin type {v['type']!r} "
                              f"(supported: {', '.join(_KIND_OF)})")
@@ -608,11 +612,8 @@ class _Builder:
         """Build one plugin dict (or follow a ref). Explicit ids are built once; kinds kept
         in Scene lists are appended there unless `register` is False."""
         if v["type"] == "ref":
+            self.kind(v, path)                              # refuses refs to other kinds
             target, tpath = self.index[v["id"]]
-            kind = self.kind(target, tpath)
-            if kind not in _REFERABLE:
-                raise SceneError(f"{self.where(path)}: a ref can name a bsdf or a medium; "
-                                 f"'{v['id']}' is a {kind}")
             return self.build(target, tpath, v["id"])
         if ident in self.built:
             return self.built[ident]
@@ -627,7 +628,7 @@ class _Builder:
         if ident in self.index:
             self.built[ident] = obj
         if register and kind in _LISTED:
-            getattr(self.scene_, _LISTED[kind]).append(obj)
+            getattr(self.result, _LISTED[kind]).append(obj)
         return obj
 
     def nested(self, p: _Props, parent_id: str, roles: tuple[str, ...]) -> dict[str, tuple[Any, tuple]]:
@@ -730,7 +731,7 @@ class _Builder:
             raise p.error(f"the default bsdf's id '{ident}' is already used at {self.where(self.claimed[ident])}")
         self.claimed[ident] = p.path
         b = BSDF(id=ident, type="diffuse")
-        self.scene_.bsdfs.append(b)
+        self.result.bsdfs.append(b)
         return b
 
     # ----------------------------------------------------------------- bsdfs

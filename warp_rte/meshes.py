@@ -8,8 +8,8 @@ Every shape is a `Mesh` in its own object space. Built-ins follow Mitsuba 3:
   (a vertex at each pole, no degenerate triangles), smooth normals;
 - `disk`: Mitsuba's disk is analytic; here the unit disk at z = 0 as a triangle fan, normal +z.
 
-Files: OBJ is read here (trimesh's OBJ reader drops `vn` normals and unused vertices, and
-stops at trailing `#` comments, all of which Mitsuba handles), PLY through
+Files: OBJ is read here (trimesh 5's OBJ reader drops `vn` normals and unused vertices, and
+fails on trailing `#` comments, which Mitsuba reads), PLY through
 `trimesh.exchange.ply.load_ply`, which returns the file's arrays untouched. Vertices keep the
 file's order; nothing is merged. An OBJ vertex used with two different normals is split
 (the copy goes at the end), as it has to be.

@@ -1,0 +1,123 @@
+"""Interior derivatives (term (A) of estimator.md) against references and analytic cases."""
+import numpy as np
+import pytest
+
+import warp_rte as wr
+
+from conftest import REFS, batch_mean_and_stderr, ref, tile_sums
+
+SEEDS = range(6)
+
+
+def tile_adjoint(i: int, j: int) -> np.ndarray:
+    """Adjoint selecting channel 0 of 8x8 tile (i, j): the gradient is that tile's sum."""
+    adj = np.zeros((64, 64, 3), np.float32)
+    adj[8 * i:8 * i + 8, 8 * j:8 * j + 8, 0] = 1.0
+    return adj
+
+
+@pytest.mark.parametrize("name,spp", [("S1", 16), ("S1env", 16), ("S2", 16)])
+def test_dsigma_t_tiles_match_finite_differences(name, spp):
+    """8x8 tiles of ∂I/∂σt (reverse mode, tile-indicator adjoints) against Mitsuba's FD
+    reference (albedo fixed): each tile and the image sum within 3 sigma, both standard
+    errors combined; ours measured over 6 seeds. The reference varies a grey σt; channel 0
+    of our RGB σt gradient is the same quantity for a grey scene."""
+    scene = wr.load_file(str(REFS / f"{name}.xml"))
+    fd, fd_se = ref(f"{name}_dsigma_t_fd"), ref(f"{name}_dsigma_t_fd_stderr")
+    fd_tiles, fd_tiles_se = tile_sums(fd), np.sqrt(tile_sums(fd_se ** 2))
+    per_seed = []
+    for s in SEEDS:
+        t = np.zeros((8, 8))
+        for i in range(8):
+            for j in range(8):
+                t[i, j] = wr.gradient(scene, tile_adjoint(i, j), ["fog.sigma_t"], spp=spp,
+                                      seed=s, boundary=False)["fog.sigma_t"][0]
+        per_seed.append(t)
+    ours, ours_se = batch_mean_and_stderr(per_seed)
+    z = (ours - fd_tiles) / np.sqrt(ours_se ** 2 + fd_tiles_se ** 2 + 1e-30)
+    assert np.abs(z).max() < 3.0, f"worst tile z = {np.abs(z).max():.2f}"
+    # image sum: seeds' sums are independent estimates
+    sums = [p.sum() for p in per_seed]
+    z_sum = (np.mean(sums) - fd.sum()) / np.sqrt(np.var(sums, ddof=1) / len(sums) + (fd_se ** 2).sum())
+    assert abs(z_sum) < 3.0, f"image sum z = {z_sum:.2f}"
+
+
+def test_gradient_equals_adjoint_weighted_derivative_image():
+    """gradient(adjoint) = Σ adjoint · derivative_image: the same estimator, same seed."""
+    scene = wr.load_file(str(REFS / "S2.xml"), spp=2)
+    scene.sensors[0].width = scene.sensors[0].height = 16
+    adj = np.random.default_rng(1).random((16, 16, 3)).astype(np.float32)
+    for name, direction in [("fog.sigma_t", np.array([1.0, 0.0, 0.0])), ("fog.g", None)]:
+        g = wr.gradient(scene, adj, [name], spp=2, seed=4, boundary=False)[name]
+        d = wr.derivative_image(scene, name, direction=direction, spp=2, seed=4, boundary=False)
+        g_dir = float(np.sum(np.asarray(g) * (1.0 if direction is None else direction)))
+        assert np.isclose(g_dir, float(np.sum(adj * d)), rtol=1e-4, atol=1e-6), name
+
+
+def beer_lambert_scene(sigma_t: float, thickness: float, spp: int = 64) -> dict:
+    """An absorbing slab (albedo 0, null boundary) between an orthogonal-looking camera and
+    an emitter of radiance 2 that fills the view: every pixel sees Le · exp(-σt d)."""
+    return {
+        "type": "scene",
+        "integrator": {"type": "volpath", "max_depth": 8},
+        "camera": {"type": "perspective", "fov": 0.5,
+                   "to_world": {"lookat": {"origin": [0, 0, 10], "target": [0, 0, 0], "up": [0, 1, 0]}},
+                   "film": {"type": "hdrfilm", "width": 8, "height": 8},
+                   "sampler": {"type": "independent", "sample_count": spp}},
+        "slab": {"type": "cube", "to_world": {"scale": [5.0, 5.0, thickness / 2]},
+                 "bsdf": {"type": "null"},
+                 "interior": {"type": "homogeneous", "id": "ink", "sigma_t": sigma_t, "albedo": 0.0}},
+        "light": {"type": "rectangle", "to_world": [{"scale": [5.0, 5.0, 1.0]}, {"translate": [0, 0, -3]}],
+                  "emitter": {"type": "area", "radiance": 2.0}},
+    }
+
+
+def test_beer_lambert():
+    """I = Le exp(-σt d) within binomial noise, and ∂I/∂σt = -d I exactly, sample by sample
+    (each surviving sample carries weight Le and derivative -d Le)."""
+    sigma_t, d, spp = 0.7, 1.3, 256
+    scene = wr.load_dict(beer_lambert_scene(sigma_t, d, spp))
+    img = wr.render(scene, spp=spp, seed=0)
+    p = np.exp(-sigma_t * d)
+    n = img.shape[0] * img.shape[1] * spp
+    assert abs(img.mean() / 2.0 - p) < 4 * np.sqrt(p * (1 - p) / n)
+    dimg = wr.derivative_image(scene, "ink.sigma_t", direction=np.ones(3), spp=spp, seed=0,
+                               boundary=False)
+    prim = wr.gradient(scene, np.ones(img.shape, np.float32), ["ink.sigma_t"], spp=spp, seed=0,
+                       boundary=False)["ink.sigma_t"]
+    # the differentiable kernel's own image equals the render's (same samples)
+    np.testing.assert_allclose(dimg, -d * img, rtol=5e-5, atol=1e-6)
+    np.testing.assert_allclose(prim.sum(), -d * img.sum(), rtol=5e-5)
+
+
+def test_white_furnace():
+    """Albedo 1 inside a constant environment of radiance 1: every pixel is 1 in expectation
+    (pixels outside the medium exactly 1); ∂I/∂σt = 0 within noise."""
+    spec = {
+        "type": "scene",
+        "integrator": {"type": "volpath", "max_depth": -1},
+        "camera": {"type": "perspective", "fov": 40.0,
+                   "to_world": {"lookat": {"origin": [0, -4, 0], "target": [0, 0, 0], "up": [0, 0, 1]}},
+                   "film": {"type": "hdrfilm", "width": 16, "height": 16}},
+        "box": {"type": "cube", "bsdf": {"type": "null"},
+                "interior": {"type": "homogeneous", "id": "fog", "sigma_t": 1.5, "albedo": 1.0}},
+        "env": {"type": "constant", "radiance": 1.0},
+    }
+    scene = wr.load_dict(spec)
+    batches = [wr.render(scene, spp=32, seed=s)[..., 0] for s in range(8)]
+    mean, se = batch_mean_and_stderr(batches)
+    z = (mean.mean() - 1.0) / np.sqrt((se ** 2).sum() / se.size ** 2)
+    assert abs(z) < 4.0, f"furnace mean {mean.mean():.5f}, z = {z:.2f}"
+    grads = [wr.gradient(scene, np.ones((16, 16, 3), np.float32), ["fog.sigma_t"], spp=16, seed=s,
+                         boundary=False)["fog.sigma_t"].sum() for s in range(6)]
+    z_g = np.mean(grads) / (np.std(grads, ddof=1) / np.sqrt(len(grads)))
+    assert abs(z_g) < 4.0, f"furnace dI/dsigma_t = {np.mean(grads):.4f}, z = {z_g:.2f}"
+
+
+def test_boundary_true_refuses_geometric_parameters():
+    scene = wr.load_file(str(REFS / "S3.xml"))
+    with pytest.raises(ValueError, match="boundary"):
+        wr.gradient(scene, np.ones((64, 64, 3), np.float32), ["occluder.translate"], spp=1)
+    with pytest.raises(KeyError, match="unknown scene parameter"):
+        wr.gradient(scene, np.ones((64, 64, 3), np.float32), ["occluder.sigma_t"], spp=1,
+                    boundary=False)
