@@ -6,7 +6,7 @@ import warp_rte as wr
 
 from conftest import REFS, batch_mean_and_stderr, ref, tile_sums
 
-SEEDS = range(6)
+SEEDS = range(100, 116)   # 16 independent batches: a t-statistic with 15 dof
 
 
 def tile_adjoint(i: int, j: int) -> np.ndarray:
@@ -20,7 +20,7 @@ def tile_adjoint(i: int, j: int) -> np.ndarray:
 def test_dsigma_t_tiles_match_finite_differences(name, spp):
     """8x8 tiles of ∂I/∂σt (reverse mode, tile-indicator adjoints) against Mitsuba's FD
     reference (albedo fixed): each tile and the image sum within 3 sigma, both standard
-    errors combined; ours measured over 6 seeds. The reference varies a grey σt; channel 0
+    errors combined; ours measured over 16 seeds. The reference varies a grey σt; channel 0
     of our RGB σt gradient is the same quantity for a grey scene."""
     scene = wr.load_file(str(REFS / f"{name}.xml"))
     fd, fd_se = ref(f"{name}_dsigma_t_fd"), ref(f"{name}_dsigma_t_fd_stderr")

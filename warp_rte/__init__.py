@@ -11,14 +11,9 @@ _wp.config.log_level = _wp.LOG_LEVEL_WARNING if hasattr(_wp, "LOG_LEVEL_WARNING"
 
 from .differentiate import derivative_image, gradient
 from .image_io import read_image, write_image
+from .loader import SceneError, load_dict, load_file
 from .render import render
 from .scene import ParameterError, Scene
 
-__all__ = ["Scene", "ParameterError", "render", "derivative_image", "gradient",
-           "read_image", "write_image"]
-
-try:  # the loader is its own module; re-export its entry points
-    from .loader import SceneError, load_dict, load_file
-    __all__ += ["SceneError", "load_dict", "load_file"]
-except ImportError:
-    pass
+__all__ = ["Scene", "ParameterError", "SceneError", "load_file", "load_dict", "render",
+           "derivative_image", "gradient", "read_image", "write_image"]
