@@ -39,7 +39,8 @@ def tile_z(ours: np.ndarray, ours_se: np.ndarray, theirs: np.ndarray, theirs_se:
     z = np.zeros_like(diff)
     nz = var > 0
     z[nz] = diff[nz] / np.sqrt(var[nz])
-    assert np.all(diff[~nz] == 0), "tiles without variance must agree exactly"
+    scale = np.abs(tile_sums(theirs))[~nz]
+    assert np.all(np.abs(diff[~nz]) <= 1e-5 * scale + 1e-12), "tiles without variance must agree to float precision"
     return z
 
 

@@ -366,6 +366,8 @@ def test_resume_after_interruption(fog_target, tmp_path, method):
 _KILLED_RUN = """
 import os, signal, sys
 import numpy as np
+import warp as wp
+wp.config.verify_autograd_array_access = True      # as conftest.py: the same compiled kernels
 sys.path.insert(0, {tests!r})
 from test_optim import _sigma_problem
 from warp_rte import optim

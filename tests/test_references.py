@@ -37,3 +37,18 @@ def test_channels_identical_for_grey_scene():
     scene = wr.load_file(str(REFS / "S2.xml"))
     img = wr.render(scene, spp=4, seed=3)
     assert np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 0], img[..., 2])
+
+
+def test_coloured_fog_spot_matches_mitsuba():
+    """The bundled example (RGB fog, HG, spot light, floor, environment) against Mitsuba 3
+    (benchmarks/make_mitsuba_refs.py: 64x64, 1024 spp, stderr from 16 batches), per channel."""
+    scene = wr.load_file("examples/scenes/fog_spot.xml", res="64")
+    theirs = np.load("tests/data/fog_spot_mitsuba_64.npy").astype(np.float64)
+    theirs_se = np.load("tests/data/fog_spot_mitsuba_64_stderr.npy").astype(np.float64)
+    batches = [wr.render(scene, spp=16, seed=s) for s in range(BATCHES)]
+    ours, ours_se = batch_mean_and_stderr(batches)
+    for c in range(3):
+        z_sum = sum_z(ours[..., c], ours_se[..., c], theirs[..., c], theirs_se[..., c])
+        z_tiles = tile_z(ours[..., c], ours_se[..., c], theirs[..., c], theirs_se[..., c])
+        assert abs(z_sum) < 3.0, f"channel {c}: image sum z = {z_sum:.2f}"
+        assert np.abs(z_tiles).max() < 4.0, f"channel {c}: worst tile z = {np.abs(z_tiles).max():.2f}"

@@ -1,0 +1,18 @@
+"""The optimiser layer: inverse problems on warp_rte scenes, solved by nlopt or Adam.
+
+    from warp_rte import optim
+    problem = optim.InverseProblem(scene, targets={"camera": target},
+                                   params={"fog.sigma_t": (0.1, 10.0)}, loss="l2", spp=16)
+    result = optim.solve(problem, method="LD_MMA", max_iter=50, seed=0)
+    result.params, result.history, result.stop_reason
+
+Modules: `problem` (InverseProblem: the normalised parameter vector and its evaluation),
+`losses` (l2, pyramid), `solve` (the nlopt and Adam drivers, checkpoints), `plots`.
+"""
+from .losses import l2, pyramid
+from .plots import plot_loss, plot_params
+from .problem import InverseProblem, Parameter
+from .solve import CheckpointError, Result, solve
+
+__all__ = ["InverseProblem", "Parameter", "Result", "CheckpointError", "solve", "l2", "pyramid",
+           "plot_loss", "plot_params"]
