@@ -22,7 +22,8 @@ def _save(fig: Figure, path: str | os.PathLike) -> None:
 
 
 def plot_loss(history: list[dict], path: str | os.PathLike, title: str = "loss") -> None:
-    """Loss against iteration (log scale when every loss is positive)."""
+    """Loss against iteration: a log scale when every loss is positive, else linear (the
+    unbiased loss estimate of optim.problem can dip below zero near the optimum)."""
     if not history:
         raise ValueError("plot_loss: the history is empty")
     loss = np.array([h["loss"] for h in history])

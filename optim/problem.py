@@ -11,9 +11,16 @@ The starting point is the scene's parameter values when the problem is made (`x0
 `evaluate(x, seed)` writes the values of x into the scene, renders every target's sensor,
 and returns the loss and ∂loss/∂x.
 
-Seeds: the image is rendered with `seed`, the gradient with `gradient_seed(seed)`, an
-independent stream. With independent samples the estimate 2 (I - T) · ∂I of an L2 loss's
-gradient is unbiased; with the image's own samples it would carry their covariance.
+Seeds and bias: per sensor, an image I is rendered with `seed`, and a second image J and
+the derivative ∂J with `gradient_seed(seed)`, an independent stream. The gradient is
+2 (I - T) · ∂J (for L2): unbiased, as I and ∂J share no samples (from one stream it would
+carry their covariance). The loss is (I - T) · (J - T) (optim.losses, `independent`):
+unbiased for the noise-free loss |E[I] - T|^2, where |I - T|^2 would add the image's
+variance. That variance depends on the parameters, so an optimiser that compares loss
+values (nlopt's) would be drawn towards low-variance parameters: on the S1 fog box at
+32x32, 16 spp, LD_MMA recovered (σt, albedo) = (2.43, 0.74) on average over 4 seeds with
+|I - T|^2 and (2.15, 0.79) with the independent product (truth (2, 0.8)). The price is one
+extra render per sensor and evaluation. The loss may be slightly negative near the optimum.
 """
 from __future__ import annotations
 
@@ -229,11 +236,12 @@ class InverseProblem:
             self.scene.params[name] = v
 
     # ---------------------------------------------------------------- evaluation
-    def image_loss(self, image: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray]:
+    def image_loss(self, image: np.ndarray, target: np.ndarray,
+                   independent: np.ndarray | None = None) -> tuple[float, np.ndarray]:
         """The problem's loss of one image against one target, and its image adjoint."""
         if self.loss == "pyramid":
-            return losses.pyramid(image, target, self.pyramid_levels)
-        return losses.l2(image, target)
+            return losses.pyramid(image, target, self.pyramid_levels, independent)
+        return losses.l2(image, target, independent)
 
     def evaluate(self, x, seed: int, gradient: bool = True) -> tuple[float, np.ndarray | None]:
         """The loss at x and ∂loss/∂x (size,) float64, or None when `gradient` is False.
@@ -246,7 +254,9 @@ class InverseProblem:
         grads = {p.name: np.zeros(p.size) for p in self.parameters}
         for sid, target in self.targets.items():
             image = wr.render(self.scene, spp=self.spp, seed=seed, sensor=sid, threads=self.threads)
-            loss, adjoint = self.image_loss(image, target)
+            second = wr.render(self.scene, spp=self.spp, seed=gradient_seed(seed), sensor=sid,
+                               threads=self.threads)
+            loss, adjoint = self.image_loss(image, target, second)
             total += loss
             if gradient:
                 g = wr.gradient(self.scene, adjoint, self.names, spp=self.spp, seed=gradient_seed(seed),

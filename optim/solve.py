@@ -9,7 +9,7 @@ Iterations and random numbers
   evaluation uses the SAME seed (common random numbers). The objective is then a
   deterministic function of x, which line searches and trust regions need; its noise is a
   fixed offset, not a new draw each call. The search box is [0, 1]^n. Gradient-free
-  algorithms (LN_*, GN_*) are not asked for gradients, so they cost one render each.
+  algorithms (LN_*, GN_*) are not asked for gradients, so an evaluation is only its renders.
   `lr`, if given, is nlopt's initial step. `nlopt.srand(seed)` makes stochastic algorithms
   repeatable.
 - "adam": iteration k evaluates with seed `seed + k` (fresh noise each step, which averages
@@ -32,7 +32,8 @@ complete checkpoint. JSON keeps float64 exactly (shortest round-trip repr). With
 `resume=True` and an existing checkpoint, the run continues and follows the trajectory an
 uninterrupted run would have, bit for bit:
 - Adam: the checkpoint holds the full state after the last step (x, first and second
-  moments, iteration) and the history; the run restarts from it.
+  moments, iteration) and the history; the run restarts from it (a checkpoint beyond
+  max_iter is refused).
 - nlopt: nlopt's internal state cannot be saved, so the run restarts from x0 and replays:
   the k-th evaluation of the new run is answered from the checkpoint's k-th evaluation
   (loss and gradient), after checking that nlopt asks for exactly the same x. nlopt is
@@ -41,8 +42,8 @@ uninterrupted run would have, bit for bit:
 A checkpoint records the problem's signature, the method, seed and lr; resuming a different
 problem is refused. A missing checkpoint with resume=True starts afresh.
 
-`callback(record)` is called with each history record, in order (for a resumed run also
-with the records from the checkpoint); returning True stops the run.
+`callback(record)` is called with the history record of each new iteration (not with those
+a resumed run takes from its checkpoint); returning True stops the run after it.
 """
 from __future__ import annotations
 
@@ -75,6 +76,7 @@ _NLOPT_RESULTS = {
 
 @dataclass
 class Result:
+    """What `solve` returns; see the module's documentation."""
     params: dict[str, float | np.ndarray]
     x: np.ndarray                     # normalised (size,) vector of `params`
     history: list[dict]
@@ -134,28 +136,29 @@ class _Run:
                                       f"differs from this one's; remove it or resume=False")
         return data
 
-    def timed_evaluate(self, x: np.ndarray, seed: int, gradient: bool = True):
+    def timed_evaluate(self, x: np.ndarray, seed: int,
+                       gradient: bool = True) -> tuple[float, np.ndarray | None, float, float]:
         """problem.evaluate, plus its wall and CPU seconds."""
         w, c = time.perf_counter(), time.process_time()
         loss, grad = self.problem.evaluate(x, seed, gradient)
         return loss, grad, time.perf_counter() - w, time.process_time() - c
 
-    def record(self, x: np.ndarray, seed: int, loss: float, seconds: float, core_seconds: float) -> dict:
+    def record(self, x: np.ndarray, seed: int, loss: float, seconds: float, core_seconds: float) -> None:
+        """Add the record of a new evaluation at x."""
         values = self.problem.values(x)
         rec = {"iteration": len(self.history), "seed": seed, "loss": float(loss),
                "params": {k: (v if isinstance(v, float) else v.tolist()) for k, v in values.items()},
                "seconds": seconds, "core_seconds": core_seconds}
         self.add(rec)
-        return rec
+        if self.callback is not None and self.callback(rec) is True:
+            self.stopped = True
 
     def add(self, rec: dict) -> None:
-        """Append a record (new or replayed), update the bar, ask the callback."""
+        """Append a record (new or replayed from the checkpoint) and update the bar."""
         self.history.append(rec)
         if self.bar is not None:
             self.bar.update(1)
             self.bar.set_postfix(loss=f"{rec['loss']:.4g}")
-        if self.callback is not None and self.callback(rec) is True:
-            self.stopped = True
 
     def save(self, **state) -> None:
         """Write the checkpoint atomically: a temporary file, fsync, then os.replace."""
@@ -185,7 +188,8 @@ def solve(problem: InverseProblem, method: str = "LD_MMA", max_iter: int = 50, s
 
     method: "adam" or an nlopt algorithm name. max_iter: iterations (nlopt: evaluations).
     lr: Adam's step, or nlopt's initial step, in normalised units: a number or {name: rate}
-    (names not given take the default, 0.02 for Adam, nlopt's own choice otherwise).
+    (names missing from the dict take 0.02). Without lr, Adam takes 0.02 and nlopt its own
+    initial step.
     xtol_rel, ftol_rel: nlopt's relative stopping tolerances (nlopt methods only).
     checkpoint, resume: a JSON file written after every iteration, and whether to continue
     from it. callback(record) -> True stops the run.
@@ -197,7 +201,7 @@ def solve(problem: InverseProblem, method: str = "LD_MMA", max_iter: int = 50, s
         raise ValueError(f"seed must be an integer in [0, 2^31 - max_iter), got {seed!r}")
     if method == "adam" and (xtol_rel is not None or ftol_rel is not None):
         raise ValueError("xtol_rel and ftol_rel are nlopt stopping criteria; adam stops at max_iter")
-    rates = _rates(problem, lr, ADAM_DEFAULT_LR if method == "adam" else None)
+    rates = _rates(problem, lr, method)
     run = _Run(problem, method, int(seed), _lr_json(lr), int(max_iter), checkpoint, resume, progress, callback)
     try:
         if method == "adam":
@@ -216,10 +220,10 @@ def _lr_json(lr) -> float | dict | None:
     return float(lr)
 
 
-def _rates(problem: InverseProblem, lr, default: float | None) -> np.ndarray | None:
+def _rates(problem: InverseProblem, lr, method: str) -> np.ndarray | None:
     """Per-component step sizes (size,), or None for nlopt's own choice."""
     if lr is None:
-        return None if default is None else np.full(problem.size, default)
+        return np.full(problem.size, ADAM_DEFAULT_LR) if method == "adam" else None
     if not isinstance(lr, Mapping):
         lr = {name: lr for name in problem.names}
     extra = sorted(set(lr) - set(problem.names))
@@ -227,7 +231,7 @@ def _rates(problem: InverseProblem, lr, default: float | None) -> np.ndarray | N
         raise ValueError(f"lr given for {extra}, which are not among the parameters {problem.names}")
     out = np.empty(problem.size)
     for p in problem.parameters:
-        r = lr.get(p.name, ADAM_DEFAULT_LR if default is None else default)
+        r = lr.get(p.name, ADAM_DEFAULT_LR)
         if not np.isfinite(r) or r <= 0:
             raise ValueError(f"lr of {p.name} must be a positive number, got {r!r}")
         out[p.offset:p.offset + p.size] = float(r)
@@ -248,8 +252,6 @@ def _adam(run: _Run, max_iter: int, seed: int, rates: np.ndarray) -> tuple[np.nd
         x, m, v = (np.array(state[k], dtype=np.float64) for k in ("x", "m", "v"))
         for rec in run.saved["history"]:
             run.add(rec)
-            if run.stopped:
-                return x, f"stopped by callback at iteration {rec['iteration']}"
     for k in range(start, max_iter):
         loss, g, sec, core = run.timed_evaluate(x, seed + k)
         run.record(x, seed + k, loss, sec, core)

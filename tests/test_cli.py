@@ -163,7 +163,7 @@ def test_renderer_value_error_is_one_line(fake, scene_file, tmp_path, capsys, mo
     ["render", "{scene}", "-o", "{out}", "--threads", "x"],
     ["derivative", "{scene}", "-o", "{out}"],                       # no --param
     ["derivative", "{scene}", "-o", "{out}", "--param", "fog.g", "--direction", "1,a,0"],
-    ["optimize", "{scene}"],                                        # not a subcommand (yet)
+    ["optimize"],                                                   # no problem file
     [],
 ])
 def test_bad_arguments_exit_2(fake, scene_file, tmp_path, capsys, args):

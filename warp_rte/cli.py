@@ -23,6 +23,7 @@ from pathlib import Path
 
 import warp_rte as wr
 from warp_rte.image_io import save_derivative_png, write_image
+from warp_rte.optimize_cli import add_optimize_subcommand
 from warp_rte.scene import Scene
 
 EXIT_USAGE = 2
@@ -162,6 +163,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_render(sub, common)
     _add_derivative(sub, common)
+    add_optimize_subcommand(sub)
     return parser
 
 
