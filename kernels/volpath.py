@@ -201,6 +201,27 @@ def sample_start(cam: Camera, opt: Options, pixel: int, s: int):
     return o, d, rng
 
 
+@wp.func
+def radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
+             o: wp.vec3, d: wp.vec3, medium: int, depth: int, o_face: int, count_direct: int,
+             last_pos: wp.vec3, last_pdf: float, rng: wp.uint32):
+    """Primal radiance estimate arriving at o from direction -d: the path from (o, d) on,
+    with `depth` scattering events already behind it (forward only, dynamic loop).
+
+    `count_direct`, `last_pos`, `last_pdf` are the MIS state of the vertex at o (see
+    `bounce`). Used for camera paths and for the side paths of boundary terms.
+    Returns (L (RGB), rng).
+    """
+    beta = wp.vec3(1.0)
+    L = wp.vec3(0.0)
+    alive = int(1)
+    while alive == 1:
+        o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng = bounce(
+            geo, bsdfs, bsdfs, media, media, em, opt,
+            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
+    return L, rng
+
+
 @wp.kernel(enable_backward=False)
 def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
                   opt: Options, image: wp.array(dtype=wp.vec3)):
@@ -213,19 +234,7 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
     acc = wp.vec3(0.0)
     for s in range(opt.spp):
         o, d, rng = sample_start(cam, opt, pixel, s)
-        beta = wp.vec3(1.0)
-        L = wp.vec3(0.0)
-        medium = cam.medium
-        depth = int(0)
-        alive = int(1)
-        last_pos = o
-        last_pdf = float(0.0)
-        count_direct = int(1)
-        o_face = int(-1)
-        while alive == 1:
-            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng = bounce(
-                geo, bsdfs, bsdfs, media, media, em, opt,
-                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
+        L, rng = radiance(geo, bsdfs, media, em, opt, o, d, cam.medium, 0, -1, 1, o, 0.0, rng)
         acc = acc + L
     image[tid] = acc / float(opt.spp)
 
