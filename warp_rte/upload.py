@@ -1,7 +1,7 @@
 """Scene (numpy) -> Warp arrays and structs for the kernels.
 
-`DeviceScene` holds one scene on one device. Its *parameter arrays* (`param_arrays`, one
-per "<id>.<field>") are the leaves that gradients flow to; `place()` runs the
+`DeviceScene` holds one scene on one device. Its *leaves* (`leaf(name)` for each
+"<id>.<field>") are the arrays that gradients flow to; `place()` runs the
 scene-setup kernels that turn them into the world-space arrays of `kernels.geometry`,
 `kernels.camera`, `kernels.emitters`, `kernels.media` and `kernels.bsdf` (estimator.md §2,
 data flow in architecture.md §2). Record `place()` on a `wp.Tape` to differentiate poses.
@@ -43,8 +43,8 @@ def _fov_axis_code(axis: str, aspect: float) -> int:
 class DeviceScene:
     """One scene's arrays on `device`.
 
-    param_arrays: {"<id>.<field>": wp.array}, the differentiable leaves, created with
-    requires_grad for the names in `grad_params` (all others without).
+    Parameter arrays hold one kind of parameter for all objects (every medium's albedo, all
+    vertices); they require grad when a name in `grad_params` lies in them.
     """
 
     def __init__(self, scene: Scene, sensor: str | None = None, device: str = "cpu",
@@ -52,8 +52,8 @@ class DeviceScene:
         self.scene = scene
         self.device = device
         self.sensor = scene.sensor(sensor)
-        self.param_arrays: dict[str, wp.array] = {}
         self._grad = set(grad_params)
+        self._leaves: dict[str, tuple[wp.array, int, int]] = {}
         self._build_media()
         self._build_bsdfs()
         self._build_shapes()
@@ -62,76 +62,63 @@ class DeviceScene:
         self.place()
 
     # ------------------------------------------------------------------ helpers
-    def _arr(self, name: str | None, values, dtype) -> wp.array:
-        """A parameter array (named, so it may get a gradient) or a constant one."""
-        rg = name is not None and name in self._grad
-        a = wp.array(np.asarray(values), dtype=dtype, device=self.device, requires_grad=rg)
-        if name is not None:
-            self.param_arrays[name] = a
+    def _parameters(self, names: list[str], blocks: list, dtype, default) -> wp.array:
+        """One array holding the parameters `names`: blocks[i] (a sequence of elements, e.g.
+        one RGB value, or all vertices of a shape) is parameter names[i]. It requires grad
+        if any of them is differentiated. `default` (one block) fills an empty array."""
+        data = [np.asarray(b, dtype=np.float64) for b in blocks] or [np.asarray(default, np.float64)]
+        a = wp.array(np.concatenate(data), dtype=dtype, device=self.device,
+                     requires_grad=any(n in self._grad for n in names))
+        start = 0
+        for n, b in zip(names, data):
+            self._leaves[n] = (a, start, len(b))
+            start += len(b)
         return a
 
-    def _stacked(self, objs, field, dtype, conv=lambda v: v):
-        """One array over all objects of a kind, e.g. every medium's albedo.
-
-        Differentiable names map to slices of it: "<id>.<field>" -> (array, index).
-        """
-        vals = [conv(getattr(o, field)) for o in objs] if objs else [conv(None)]
-        rg = any(f"{o.id}.{field}" in self._grad for o in objs)
-        a = wp.array(np.asarray(vals), dtype=dtype, device=self.device, requires_grad=rg)
-        for i, o in enumerate(objs):
-            self.slices[f"{o.id}.{field}"] = (a, i)
-        return a
+    def _stacked(self, objs, field, dtype, conv, default) -> wp.array:
+        """One array of `field` over all objects of a kind, e.g. every medium's albedo."""
+        return self._parameters([f"{o.id}.{field}" for o in objs],
+                                [[conv(getattr(o, field))] for o in objs], dtype, [default])
 
     # ------------------------------------------------------------------ media
     def _build_media(self) -> None:
-        self.slices: dict[str, tuple[wp.array, int]] = {}
         media = self.scene.media
         self.medium_index = {m.id: i for i, m in enumerate(media)}
-        grids, offsets, res, w2g, pivot, major = [], [], [], [], [], []
-        off = 0
+        grid_names, grids, res, w2g, pivot, major = [], [], [], [], [], []
         for m in media:
             if m.type == "heterogeneous":
                 g = np.asarray(m.density, dtype=np.float32)
+                grid_names.append(f"{m.id}.density")
                 grids.append(g.reshape(-1))
                 res.append((g.shape[2], g.shape[1], g.shape[0]))
-                offsets.append(off)
-                off += g.size
                 major.append(float(m.scale) * float(g.max()) * 1.0001 + 1e-6)
             else:
-                offsets.append(0)
                 res.append((1, 1, 1))
                 major.append(float(m.scale) * float(np.max(_rgb(m.sigma_t))))
             w2g.append(np.linalg.inv(np.asarray(m.to_world, dtype=np.float64)))
             pivot.append(np.asarray(m.to_world, dtype=np.float64)[:3, 3])
-        dens = np.concatenate(grids) if grids else np.zeros(1, np.float32)
         M = Media()
         M.type = wp.array([C.MEDIUM_HOMOGENEOUS if m.type == "homogeneous" else C.MEDIUM_HETEROGENEOUS
                            for m in media] or [0], dtype=int, device=self.device)
-        M.sigma_t = self._stacked(media, "sigma_t", wp.vec3, lambda v: _rgb(1.0 if v is None else v))
-        M.albedo = self._stacked(media, "albedo", wp.vec3, lambda v: _rgb(0.0 if v is None else v))
-        M.scale = self._stacked(media, "scale", float, lambda v: 1.0 if v is None else float(v))
+        M.sigma_t = self._stacked(media, "sigma_t", wp.vec3, _rgb, np.ones(3))
+        M.albedo = self._stacked(media, "albedo", wp.vec3, _rgb, np.zeros(3))
+        M.scale = self._stacked(media, "scale", float, float, 1.0)
         M.phase_type = wp.array([C.PHASE_HG if m.phase.type == "hg" else C.PHASE_ISOTROPIC
                                  for m in media] or [0], dtype=int, device=self.device)
-        gs = [m.phase.g if m.phase.type == "hg" else 0.0 for m in media] or [0.0]
-        M.g = wp.array(gs, dtype=float, device=self.device,
-                       requires_grad=any(f"{m.id}.g" in self._grad for m in media))
-        for i, m in enumerate(media):
-            self.slices[f"{m.id}.g"] = (M.g, i)
+        M.g = self._parameters([f"{m.id}.g" for m in media],
+                               [[m.phase.g if m.phase.type == "hg" else 0.0] for m in media], float, [0.0])
         M.sample_emitters = wp.array([int(m.sample_emitters) for m in media] or [1], dtype=int,
                                      device=self.device)
-        M.density = wp.array(dens, dtype=float, device=self.device,
-                             requires_grad=any(f"{m.id}.density" in self._grad for m in media))
-        for i, m in enumerate(media):
-            if m.type == "heterogeneous":
-                self.slices[f"{m.id}.density"] = (M.density, offsets[i])
+        M.density = self._parameters(grid_names, grids, float, [0.0])
+        offsets = [self._leaves[f"{m.id}.density"][1] if m.type == "heterogeneous" else 0 for m in media]
         M.grid_offset = wp.array(offsets or [0], dtype=int, device=self.device)
         M.grid_res = wp.array(res or [(1, 1, 1)], dtype=wp.vec3i, device=self.device)
         M.majorant = wp.array(major or [1.0], dtype=float, device=self.device)
         self._media_pose = (
             wp.array(np.asarray(w2g or [np.eye(4)], np.float32), dtype=wp.mat44, device=self.device),
             wp.array(np.asarray(pivot or [np.zeros(3)], np.float32), dtype=wp.vec3, device=self.device),
-            self._stacked(media, "translate", wp.vec3, lambda v: np.zeros(3) if v is None else v),
-            self._stacked(media, "rotate", wp.vec3, lambda v: np.zeros(3) if v is None else v),
+            self._stacked(media, "translate", wp.vec3, np.asarray, np.zeros(3)),
+            self._stacked(media, "rotate", wp.vec3, np.asarray, np.zeros(3)),
         )
         M.world_to_grid = wp.zeros(max(len(media), 1), dtype=wp.mat44, device=self.device,
                                    requires_grad=self._media_pose[2].requires_grad or self._media_pose[3].requires_grad)
@@ -150,10 +137,10 @@ class DeviceScene:
         B.twosided = wp.array([int(b.twosided) for b in bsdfs] or [0], dtype=int, device=dev)
         B.distribution = wp.array([C.MF_GGX if b.distribution == "ggx" else C.MF_BECKMANN
                                    for b in bsdfs] or [0], dtype=int, device=dev)
-        B.reflectance = self._stacked(bsdfs, "reflectance", wp.vec3, lambda v: _rgb(0.5 if v is None else v))
-        B.alpha = self._stacked(bsdfs, "alpha", float, lambda v: 0.1 if v is None else float(v))
-        B.eta = self._stacked(bsdfs, "eta", wp.vec3, lambda v: _rgb(1.5 if v is None else v))
-        B.k = self._stacked(bsdfs, "k", wp.vec3, lambda v: _rgb(0.0 if v is None else v))
+        B.reflectance = self._stacked(bsdfs, "reflectance", wp.vec3, _rgb, np.full(3, 0.5))
+        B.alpha = self._stacked(bsdfs, "alpha", float, float, 0.1)
+        B.eta = self._stacked(bsdfs, "eta", wp.vec3, _rgb, np.full(3, 1.5))
+        B.k = self._stacked(bsdfs, "k", wp.vec3, _rgb, np.zeros(3))
         B.specular_reflectance = wp.array([_rgb(b.specular_reflectance) for b in bsdfs] or [np.ones(3)],
                                           dtype=wp.vec3, device=dev)
         B.specular_transmittance = wp.array([_rgb(b.specular_transmittance) for b in bsdfs] or [np.ones(3)],
@@ -168,7 +155,6 @@ class DeviceScene:
         verts, normals, faces, vshape, tshape = [], [], [], [], []
         base = 0
         smooth, null, emitter, interior, exterior, transition = [], [], [], [], [], []
-        self.vertex_slices: dict[str, tuple[int, int]] = {}
         for s, sh in enumerate(shapes):
             v = np.asarray(sh.vertex_positions, np.float64)
             verts.append(v)
@@ -176,7 +162,6 @@ class DeviceScene:
             faces.append(np.asarray(sh.faces, np.int64) + base)
             vshape.append(np.full(len(v), s))
             tshape.append(np.full(len(sh.faces), s))
-            self.vertex_slices[sh.id] = (base, base + len(v))
             base += len(v)
             smooth.append(int(sh.vertex_normals is not None))
             null.append(int(sh.bsdf is not None and sh.bsdf.type == "null"))
@@ -194,16 +179,14 @@ class DeviceScene:
             smooth, null, emitter, interior, exterior, transition = [0], [1], [-1], [-1], [-1], [0]
         self._shape_bsdf = [bsdf_index[id(sh.bsdf)] if sh.bsdf is not None else 0 for sh in shapes] or [0]
         V = np.concatenate(verts)
-        self._base_vertices = self._arr(None, V, wp.vec3)
-        self._base_vertices.requires_grad = any(f"{sh.id}.vertex_positions" in self._grad for sh in shapes)
-        for sh in shapes:
-            self.slices[f"{sh.id}.vertex_positions"] = (self._base_vertices, self.vertex_slices[sh.id][0])
+        self._base_vertices = self._parameters([f"{sh.id}.vertex_positions" for sh in shapes],
+                                               verts, wp.vec3, verts[0])
         self._base_normals = wp.array(np.concatenate(normals), dtype=wp.vec3, device=dev)
         self._vertex_shape = wp.array(np.concatenate(vshape), dtype=int, device=dev)
         self._shape_pivot = wp.array(np.asarray([sh.origin for sh in shapes] or [np.zeros(3)]),
                                      dtype=wp.vec3, device=dev)
-        self._shape_translate = self._stacked(shapes, "translate", wp.vec3, lambda v: np.zeros(3) if v is None else v)
-        self._shape_rotate = self._stacked(shapes, "rotate", wp.vec3, lambda v: np.zeros(3) if v is None else v)
+        self._shape_translate = self._stacked(shapes, "translate", wp.vec3, np.asarray, np.zeros(3))
+        self._shape_rotate = self._stacked(shapes, "rotate", wp.vec3, np.asarray, np.zeros(3))
         F = np.concatenate(faces).astype(np.int32)
         self.faces_np = F
         self.tri_shape_np = np.concatenate(tshape).astype(np.int32)
@@ -262,13 +245,12 @@ class DeviceScene:
         E.count = len(ems)
         E.env = env
         E.type = wp.array([_EMITTER_CODE[e.type] for e in ems] or [0], dtype=int, device=dev)
-        for e in ems:   # one differentiable RGB per emitter: radiance or intensity
-            e._rgb_field = "intensity" if e.type in ("point", "spot") else "radiance"
-        vals = [_rgb(getattr(e, e._rgb_field)) for e in ems] or [np.zeros(3)]
-        E.radiance = wp.array(np.asarray(vals), dtype=wp.vec3, device=dev,
-                              requires_grad=any(f"{e.id}.{e._rgb_field}" in self._grad for e in ems))
-        for i, e in enumerate(ems):
-            self.slices[f"{e.id}.{e._rgb_field}"] = (E.radiance, i)
+        # one RGB per emitter: the radiance of area and constant emitters, the intensity of
+        # point and spot lights
+        rgb_field = ["intensity" if e.type in ("point", "spot") else "radiance" for e in ems]
+        E.radiance = self._parameters([f"{e.id}.{f}" for e, f in zip(ems, rgb_field)],
+                                      [[_rgb(getattr(e, f))] for e, f in zip(ems, rgb_field)],
+                                      wp.vec3, [np.zeros(3)])
         E.tri_begin = wp.array(tri_begin or [0], dtype=int, device=dev)
         E.tri_end = wp.array(tri_end or [0], dtype=int, device=dev)
         E.tri_face = wp.array(tri_face or [0], dtype=int, device=dev)
@@ -277,15 +259,14 @@ class DeviceScene:
         self._emitter_pose = (
             wp.array(np.asarray(base_pos or [np.zeros(3)]), dtype=wp.vec3, device=dev),
             wp.array(np.asarray(base_frame or [np.eye(3)]), dtype=wp.mat33, device=dev),
-            self._stacked(ems, "translate", wp.vec3, lambda v: np.zeros(3) if v is None else v),
-            self._stacked(ems, "rotate", wp.vec3, lambda v: np.zeros(3) if v is None else v),
-            self._stacked(ems, "cutoff_angle", float, lambda v: 20.0 if v is None else float(v)),
-            wp.array([float(e.beam_width if e.beam_width is not None else 0.75 * e.cutoff_angle)
-                      for e in ems] or [15.0], dtype=float, device=dev,
-                     requires_grad=any(f"{e.id}.beam_width" in self._grad for e in ems)),
+            self._stacked(ems, "translate", wp.vec3, np.asarray, np.zeros(3)),
+            self._stacked(ems, "rotate", wp.vec3, np.asarray, np.zeros(3)),
+            self._stacked(ems, "cutoff_angle", float, float, 20.0),
+            # Mitsuba's default beam width is 3/4 of the cut-off angle
+            self._parameters([f"{e.id}.beam_width" for e in ems],
+                             [[e.beam_width if e.beam_width is not None else 0.75 * e.cutoff_angle]
+                              for e in ems], float, [15.0]),
         )
-        for i, e in enumerate(ems):
-            self.slices[f"{e.id}.beam_width"] = (self._emitter_pose[5], i)
         n = max(len(ems), 1)
         rg = any(a.requires_grad for a in self._emitter_pose[2:])
         E.position = wp.zeros(n, dtype=wp.vec3, device=dev, requires_grad=rg)
@@ -313,12 +294,12 @@ class DeviceScene:
         cam.height = int(s.height)
         cam.medium = self.medium_index[s.medium.id] if s.medium is not None else -1
         cam.near_clip = float(s.near_clip)
-        names = [f"{s.id}.fov", f"{s.id}.translate", f"{s.id}.rotate"]
-        self._cam_fov = self._arr(names[0], [float(s.fov)], float)
-        self._cam_translate = self._arr(names[1], [np.asarray(s.translate)], wp.vec3)
-        self._cam_rotate = self._arr(names[2], [np.asarray(s.rotate)], wp.vec3)
+        self._cam_fov = self._stacked([s], "fov", float, float, 0.0)
+        self._cam_translate = self._stacked([s], "translate", wp.vec3, np.asarray, np.zeros(3))
+        self._cam_rotate = self._stacked([s], "rotate", wp.vec3, np.asarray, np.zeros(3))
         cam.frame = wp.zeros(4, dtype=wp.vec3, device=dev,
-                             requires_grad=any(n in self._grad for n in names))
+                             requires_grad=any(a.requires_grad for a in
+                                               (self._cam_fov, self._cam_translate, self._cam_rotate)))
         self.camera = cam
 
     # ------------------------------------------------------------------ placement
@@ -352,14 +333,4 @@ class DeviceScene:
     # ------------------------------------------------------------------ gradients
     def leaf(self, name: str) -> tuple[wp.array, int, int]:
         """(array, first element, element count) holding parameter `name`."""
-        if name in self.param_arrays:
-            a = self.param_arrays[name]
-            return a, 0, len(a)
-        a, i = self.slices[name]
-        if name.endswith(".vertex_positions"):
-            b, e = self.vertex_slices[name.rsplit(".", 1)[0]]
-            return a, b, e - b
-        if name.endswith(".density"):
-            m = self.scene.media[[x.id for x in self.scene.media].index(name.rsplit(".", 1)[0])]
-            return a, i, int(np.asarray(m.density).size)
-        return a, i, 1
+        return self._leaves[name]
