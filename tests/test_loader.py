@@ -670,3 +670,13 @@ def test_load_dict_grid_data():
     s = load_dict({"type": "scene", "b": {"type": "cube", "interior": {
         "type": "heterogeneous", "sigma_t": {"type": "gridvolume", "data": grid[..., None]}}}})
     assert np.array_equal(s.media[0].density, grid) and "b_interior.density" in s.params
+
+
+def test_conductor_eta_may_be_zero_but_not_negative():
+    """Mitsuba's default conductor is a perfect mirror, eta 0 and k 1."""
+    from warp_rte import ParameterError, load_dict
+    s = load_dict({"type": "scene", "m": {"type": "rectangle", "bsdf": {"type": "conductor", "id": "mir"}}})
+    s.params["mir.eta"] = 0.0
+    assert np.all(s.params["mir.eta"] == 0.0)
+    with pytest.raises(ParameterError, match=r"mir.eta: .* outside the allowed range \[0.0, inf\]"):
+        s.params["mir.eta"] = -1.0

@@ -188,7 +188,10 @@ def _validate(kind: str, obj, fname: str, name: str, value) -> np.ndarray | floa
         ("emitter", "beam_width"): dict(lo=0.0, hi=90.0, lo_open=True),
         ("sensor", "fov"): dict(lo=0.0, hi=180.0, lo_open=True, hi_open=True),
     }
-    _check_range(name, a, **rules.get((kind, fname), {}))
+    rule = rules.get((kind, fname), {})
+    if kind == "bsdf" and obj.type in ("conductor", "roughconductor") and fname in ("eta", "k"):
+        rule = dict(lo=0.0)     # a conductor's complex IOR: Mitsuba's default mirror is eta 0, k 1
+    _check_range(name, a, **rule)
     return a
 
 
