@@ -128,7 +128,9 @@ def area_emitter_pdf(geo: Geometry, em: Emitters, e: int, face: int, x_prev: wp.
     v = detach_v(y) - detach_v(x_prev)
     d2 = wp.dot(v, v)
     cos_y = wp.abs(wp.dot(detach_v(n), v)) / wp.sqrt(d2)
-    p_area = (1.0 / float(em.count)) / detach_f(em.area[e])
+    # the same formula as sample_emitter: an emitter's faces are contiguous in tri_face
+    k = em.tri_begin[e] + face - em.tri_face[em.tri_begin[e]]
+    p_area = face_probability(em, k, e) / (float(em.count) * detach_f(face_area(geo, face)))
     return p_area * d2 / wp.max(cos_y, 1.0e-12)
 
 

@@ -680,3 +680,12 @@ def test_conductor_eta_may_be_zero_but_not_negative():
     assert np.all(s.params["mir.eta"] == 0.0)
     with pytest.raises(ParameterError, match=r"mir.eta: .* outside the allowed range \[0.0, inf\]"):
         s.params["mir.eta"] = -1.0
+
+
+def test_emitter_shape_without_bsdf_is_black():
+    """Mitsuba 3.9.1 gives an emitter's shape a black diffuse BSDF by default (0.5 otherwise)."""
+    s = load_dict({"type": "scene",
+                   "lamp": {"type": "rectangle", "emitter": {"type": "area", "radiance": 1.0}},
+                   "wall": {"type": "rectangle"}})
+    assert np.all(s.params["lamp_bsdf.reflectance"] == 0.0)
+    assert np.all(s.params["wall_bsdf.reflectance"] == 0.5)

@@ -52,3 +52,22 @@ def test_coloured_fog_spot_matches_mitsuba():
         z_tiles = tile_z(ours[..., c], ours_se[..., c], theirs[..., c], theirs_se[..., c])
         assert abs(z_sum) < 3.0, f"channel {c}: image sum z = {z_sum:.2f}"
         assert np.abs(z_tiles).max() < 4.0, f"channel {c}: worst tile z = {np.abs(z_tiles).max():.2f}"
+
+
+@pytest.mark.parametrize("name", ["glass_fog", "glass_fog_smooth"])
+def test_glass_box_with_fog_matches_mitsuba(name):
+    """A glass box (glass_fog: roughdielectric GGX α = 0.2; glass_fog_smooth: dielectric;
+    int_ior 1.5) whose interior is a homogeneous HG fog, on a diffuse floor, lit by an area
+    light and a weak constant environment, max_depth 12, against Mitsuba 3
+    (benchmarks/make_mitsuba_refs.py: 64x64, 4096 spp, stderr from 16 batches), per channel."""
+    data = REFS.parent
+    scene = wr.load_file(str(data / "scenes" / f"{name}.xml"), res="64")
+    theirs = np.load(data / f"{name}_mitsuba_64.npy").astype(np.float64)
+    theirs_se = np.load(data / f"{name}_mitsuba_64_stderr.npy").astype(np.float64)
+    batches = [wr.render(scene, spp=64, seed=s) for s in range(BATCHES)]
+    ours, ours_se = batch_mean_and_stderr(batches)
+    for c in range(3):
+        z_sum = sum_z(ours[..., c], ours_se[..., c], theirs[..., c], theirs_se[..., c])
+        z_tiles = tile_z(ours[..., c], ours_se[..., c], theirs[..., c], theirs_se[..., c])
+        assert abs(z_sum) < 3.0, f"{name} channel {c}: image sum z = {z_sum:.2f}"
+        assert np.abs(z_tiles).max() < 4.0, f"{name} channel {c}: worst tile z = {np.abs(z_tiles).max():.2f}"

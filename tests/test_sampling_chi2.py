@@ -1,6 +1,6 @@
 """Sampling, phase functions and BSDFs (kernels/sampling.py, phase.py, microfacet.py, bsdf.py).
 
-- χ² goodness of fit, as Mitsuba's `chi2.py`: sampled directions are binned on a (θ, φ)
+- χ² goodness of fit (helpers in tests/chi2.py), as Mitsuba's `chi2.py`: sampled directions are binned on a (θ, φ)
   grid; the pdf is integrated over each cell (Gauss-Legendre); cells with low expected
   counts are pooled; Pearson's test at level 0.01, Šidák-corrected over all cases.
   The same grid checks that ∫ pdf = the fraction of successful samples (≤ 1) and that the
@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 import scipy.stats
 import warp as wp
+
+from chi2 import histogram, pearson_pooled, sphere_quadrature
 
 from warp_rte.kernels import constants as C
 from warp_rte.kernels.bsdf import (LOBE_REFLECTION, LOBE_TRANSMISSION, BSDFs, bsdf_delta_weight,
@@ -196,48 +198,6 @@ def run_density(case, b, wi, wo, g=0.0, cos_cutoff=0.0):
     wp.launch(density_kernel, dim=len(wo), device=DEVICE,
               inputs=[case, b, g, cos_cutoff, vec3_array(wi), vec3_array(wo), value, pdf])
     return value.numpy(), pdf.numpy()
-
-
-def sphere_quadrature(n_theta=40, n_phi=80, order=5):
-    """Gauss-Legendre nodes in every cell of a (θ, φ) grid: directions (cells, order², 3) and
-    solid-angle weights (cells, order²), cells in row-major (θ, φ) order."""
-    x, w = np.polynomial.legendre.leggauss(order)
-    d_theta, d_phi = np.pi / n_theta, 2.0 * np.pi / n_phi
-    theta = (np.arange(n_theta)[:, None] + 0.5 * (x + 1.0)) * d_theta          # (n_theta, order)
-    phi = (np.arange(n_phi)[:, None] + 0.5 * (x + 1.0)) * d_phi                # (n_phi, order)
-    th = theta[:, None, :, None]
-    ph = phi[None, :, None, :]
-    dirs = np.stack(np.broadcast_arrays(np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)), -1)
-    dw = np.sin(th) * (0.5 * d_theta * w)[None, None, :, None] * (0.5 * d_phi * w)[None, None, None, :]
-    dw = np.broadcast_to(dw, dirs.shape[:-1])
-    return dirs.reshape(n_theta * n_phi, order * order, 3), dw.reshape(n_theta * n_phi, order * order)
-
-
-def histogram(wo, n_theta=40, n_phi=80):
-    wo = wo.astype(np.float64)
-    theta = np.arctan2(np.hypot(wo[:, 0], wo[:, 1]), wo[:, 2])
-    phi = np.mod(np.arctan2(wo[:, 1], wo[:, 0]), 2.0 * np.pi)
-    i = np.clip((theta / np.pi * n_theta).astype(int), 0, n_theta - 1)
-    j = np.clip((phi / (2.0 * np.pi) * n_phi).astype(int), 0, n_phi - 1)
-    return np.bincount(i * n_phi + j, minlength=n_theta * n_phi).astype(np.float64)
-
-
-def pearson_pooled(observed, expected, pool_threshold=5.0):
-    """Mitsuba's `math::chi2`: cells sorted by expected count; those below the threshold are
-    pooled in that order until each pool expects more than it. Returns (χ², dof)."""
-    order = np.argsort(expected, kind="stable")
-    obs, exp = observed[order], expected[order]
-    high = exp >= pool_threshold
-    chi2 = float(np.sum((obs[high] - exp[high]) ** 2 / exp[high]))
-    dof = int(high.sum())
-    pooled_obs = pooled_exp = 0.0
-    for o, e in zip(obs[~high], exp[~high]):
-        pooled_obs, pooled_exp = pooled_obs + o, pooled_exp + e
-        if pooled_exp > pool_threshold:
-            chi2 += (pooled_obs - pooled_exp) ** 2 / pooled_exp
-            dof += 1
-            pooled_obs = pooled_exp = 0.0
-    return chi2, dof - 1
 
 
 # =========================================================================== χ² cases

@@ -713,7 +713,8 @@ class _Builder:
         except (MeshError, np.linalg.LinAlgError) as e:
             raise p.error(f"to_world {to_world.tolist()} makes an invalid mesh: {e}", "to_world") from None
         nested = self.nested(p, ident, ("bsdf", "emitter", "interior", "exterior"))
-        bsdf = nested["bsdf"][0] if "bsdf" in nested else self.default_bsdf(p, f"{ident}_bsdf")
+        bsdf = (nested["bsdf"][0] if "bsdf" in nested
+                else self.default_bsdf(p, f"{ident}_bsdf", black="emitter" in nested))
         shape = Shape(id=ident, type=type, vertex_positions=world.positions, faces=world.faces,
                       vertex_normals=world.normals, origin=to_world[:3, 3].copy(), bsdf=bsdf,
                       interior=nested.get("interior", (None,))[0],
@@ -726,11 +727,13 @@ class _Builder:
             emitter.shape, shape.emitter = shape, emitter
         return shape
 
-    def default_bsdf(self, p: _Props, ident: str) -> BSDF:
+    def default_bsdf(self, p: _Props, ident: str, black: bool = False) -> BSDF:
+        """Mitsuba's default: diffuse, reflectance 0.5, or 0 on an emitter's shape (the
+        light does not reflect light), as Mitsuba 3.9.1 does."""
         if ident in self.claimed:
             raise p.error(f"the default bsdf's id '{ident}' is already used at {self.where(self.claimed[ident])}")
         self.claimed[ident] = p.path
-        b = BSDF(id=ident, type="diffuse")
+        b = BSDF(id=ident, type="diffuse", reflectance=np.zeros(3) if black else np.full(3, 0.5))
         self.result.bsdfs.append(b)
         return b
 
