@@ -18,22 +18,12 @@ works and `scalar_rgb` otherwise; the cell names the variant. `--threads` applie
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import multiprocessing
-import os
-import resource
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-EXAMPLE = REPO / "examples" / "scenes" / "fog_spot.xml"
-
-
-def _peak_rss_mib() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # Linux: KiB
+from common import have_mitsuba, isolated, markdown_table, peak_rss_mib, scene_files, threads_label
 
 
 def bench_ours(xml: str, spp: int, repeat: int, threads: int | None) -> dict:
@@ -50,7 +40,7 @@ def bench_ours(xml: str, spp: int, repeat: int, threads: int | None) -> dict:
         wr.render(scene, spp=spp, seed=0, threads=threads)
         times.append(time.perf_counter() - t0)
     return {"pixels": img.shape[0] * img.shape[1], "warmup": warmup, "best": min(times),
-            "rss": _peak_rss_mib()}
+            "rss": peak_rss_mib()}
 
 
 def bench_mitsuba(xml: str, spp: int, repeat: int, threads: int | None, variant: str) -> float:
@@ -72,24 +62,6 @@ def bench_mitsuba(xml: str, spp: int, repeat: int, threads: int | None, variant:
     return min(times)
 
 
-def isolated(fn, *args):
-    """fn(*args) in a fresh process: clean peak memory, and a crash (Dr.Jit's LLVM backend
-    can abort the process) raises BrokenProcessPool here instead of ending the benchmark."""
-    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return pool.submit(fn, *args).result()
-
-
-def scene_files(folder: Path | None) -> list[Path]:
-    """The *.xml files of the folder (or of the default one), then the bundled example."""
-    if folder is None:
-        candidates = [REPO.parent / "shared" / "refs", REPO / "tests" / "data" / "refs"]
-        folder = next((c for c in candidates if c.is_dir()), None)
-    elif not folder.is_dir():
-        sys.exit(f"{folder}: no such folder")
-    found = sorted(folder.glob("*.xml")) if folder is not None else []
-    return found + [EXAMPLE]
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description="Render timings of warp-rte (and Mitsuba 3) as a Markdown table.")
     p.add_argument("folder", type=Path, nargs="?", default=None, help="folder of scene XML files")
@@ -98,8 +70,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: each renderer's own)")
     args = p.parse_args()
 
-    have_mitsuba = importlib.util.find_spec("mitsuba") is not None
-    variants = ["llvm_ad_rgb", "scalar_rgb"] if have_mitsuba else []
+    variants = ["llvm_ad_rgb", "scalar_rgb"] if have_mitsuba() else []
     rows = []
     for xml in scene_files(args.folder):
         print(f"{xml.name}: warp-rte ...", file=sys.stderr, flush=True)
@@ -120,15 +91,10 @@ def main() -> None:
         rows.append([xml.stem, str(ours["pixels"]), str(args.spp), f"{ours['warmup']:.2f}",
                      f"{ours['best']:.3f}", f"{msps:.2f}", f"{ours['rss']:.0f}", mitsuba, ratio])
 
-    threads = args.threads if args.threads is not None else f"default ({os.cpu_count()} cores)"
-    print(f"spp {args.spp}, best of {args.repeat} after a warm-up, threads: {threads}\n")
+    print(f"spp {args.spp}, best of {args.repeat} after a warm-up, threads: {threads_label(args.threads)}\n")
     header = ["scene", "pixels", "spp", "warm-up s", f"best s (of {args.repeat})", "Msamples/s",
               "peak RSS MiB", "Mitsuba s", "ours/Mitsuba"]
-    print("| " + " | ".join(header) + " |")
-    print("|" + "|".join("---" for _ in header) + "|")
-    for r in rows:
-        print("| " + " | ".join(r) + " |")
-
+    print(markdown_table(header, rows))
 
 if __name__ == "__main__":
     main()

@@ -24,3 +24,20 @@ def test_gradient_identical_across_threads():
     for n in names:
         assert np.array_equal(g1[n], g2[n]), n
         assert np.all(np.isfinite(g1[n])) and np.any(g1[n] != 0), n
+
+
+def test_threaded_gradient_first_in_a_fresh_process():
+    """Regression: a fresh process whose first call is a threaded gradient used to load the
+    kernel module from two threads at once and crash (16 of 20 processes)."""
+    import subprocess
+    import sys
+    code = ("import numpy as np, warp_rte as wr\n"
+            f"s = wr.load_file({str(REFS / 'S1.xml')!r})\n"
+            "g = wr.gradient(s, np.ones((64, 64, 3), np.float32), ['fog.sigma_t'], spp=1, seed=0,"
+            " boundary=False, threads=2)\n"
+            "print(g['fog.sigma_t'][0])\n")
+    outs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+            for _ in range(3)]
+    for r in outs:
+        assert r.returncode == 0, r.stderr[-2000:]
+    assert len({r.stdout.strip().splitlines()[-1] for r in outs}) == 1

@@ -7,7 +7,7 @@
 """
 import warp as _wp
 
-_wp.config.log_level = _wp.LOG_LEVEL_WARNING if hasattr(_wp, "LOG_LEVEL_WARNING") else _wp.config.log_level
+_wp.config.log_level = _wp.LOG_WARNING      # no banner or module-load lines on stdout
 
 from .differentiate import derivative_image, gradient
 from .image_io import read_image, write_image

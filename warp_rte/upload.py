@@ -12,6 +12,7 @@ import numpy as np
 import warp as wp
 
 from .kernels import constants as C
+from .kernels import volpath
 from .kernels.bsdf import BSDFs
 from .kernels.camera import Camera
 from .kernels.emitters import Emitters
@@ -51,6 +52,9 @@ class DeviceScene:
                  grad_params: set[str] | frozenset = frozenset()):
         self.scene = scene
         self.device = device
+        # Load (compile) the tracer here, on the calling thread: Warp's module loading is not
+        # thread-safe, and the row chunks launch it from worker threads.
+        wp.load_module(volpath, device=device)
         self.sensor = scene.sensor(sensor)
         self._grad = set(grad_params)
         self._leaves: dict[str, tuple[wp.array, int, int]] = {}
