@@ -121,3 +121,21 @@ def test_boundary_true_refuses_geometric_parameters():
     with pytest.raises(KeyError, match="unknown scene parameter"):
         wr.gradient(scene, np.ones((64, 64, 3), np.float32), ["occluder.sigma_t"], spp=1,
                     boundary=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["S1", "S1env", "S2"])
+def test_dsigma_t_derivative_image_matches_finite_differences(name):
+    """The same comparison through the per-pixel `derivative_image` itself: 8x8 tiles and
+    the image sum within 3 sigma of Mitsuba's FD reference (ours over 16 seeds)."""
+    scene = wr.load_file(str(REFS / f"{name}.xml"))
+    fd, fd_se = ref(f"{name}_dsigma_t_fd"), ref(f"{name}_dsigma_t_fd_stderr")
+    images = [wr.derivative_image(scene, "fog.sigma_t", direction=(1.0, 0.0, 0.0), spp=16,
+                                  seed=s, boundary=False)[..., 0] for s in SEEDS]
+    per_seed_tiles = [tile_sums(d) for d in images]
+    ours, ours_se = batch_mean_and_stderr(per_seed_tiles)
+    z = (ours - tile_sums(fd)) / np.sqrt(ours_se ** 2 + tile_sums(fd_se ** 2) + 1e-30)
+    assert np.abs(z).max() < 3.0, f"worst tile z = {np.abs(z).max():.2f}"
+    sums = [d.sum() for d in images]
+    z_sum = (np.mean(sums) - fd.sum()) / np.sqrt(np.var(sums, ddof=1) / len(sums) + (fd_se ** 2).sum())
+    assert abs(z_sum) < 3.0, f"image sum z = {z_sum:.2f}"

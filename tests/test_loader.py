@@ -689,3 +689,10 @@ def test_emitter_shape_without_bsdf_is_black():
                    "wall": {"type": "rectangle"}})
     assert np.all(s.params["lamp_bsdf.reflectance"] == 0.0)
     assert np.all(s.params["wall_bsdf.reflectance"] == 0.5)
+
+
+def test_spot_default_beam_width_is_fixed_at_load():
+    s = load_dict({"type": "scene", "s": {"type": "spot", "id": "s", "cutoff_angle": 40.0}})
+    assert s.params["s.beam_width"] == 30.0
+    s.params["s.cutoff_angle"] = 60.0
+    assert s.params["s.beam_width"] == 30.0

@@ -183,3 +183,12 @@ def test_vertex_positions():
     u = np.zeros(np.shape(scene.params["floor.vertex_positions"]))
     u[0, 2] = 1.0
     fd_check(spec, "floor.vertex_positions", 0.05, u)
+
+
+def test_spot_cutoff_with_default_beam_width():
+    """Without an explicit beam_width the loader fixes Mitsuba's default, 3/4 of the cut-off,
+    at load time; the cut-off's derivative then holds the beam width fixed, as renders do."""
+    spec = surface_scene()
+    del spec["spot"]["beam_width"]
+    assert wr.load_dict(spec).params["spot.beam_width"] == 22.5
+    fd_check(spec, "spot.cutoff_angle", 0.2, spp=64, seeds=24)

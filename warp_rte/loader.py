@@ -891,8 +891,9 @@ class _Builder:
             e.to_world = self.transform(p)
         if type == "spot":
             self.assign(p, "emitter", e, "cutoff_angle", p.get("cutoff_angle", 20.0, _to_float))
-            if p.has("beam_width"):
-                self.assign(p, "emitter", e, "beam_width", p.get("beam_width", None, _to_float))
+            # Mitsuba fixes the default beam width, 3/4 of the cut-off, when the light is made
+            self.assign(p, "emitter", e, "beam_width",
+                        p.get("beam_width", 0.75 * e.cutoff_angle, _to_float))
         return e
 
     # ----------------------------------------------------------------- sensor

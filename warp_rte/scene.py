@@ -75,7 +75,7 @@ class Emitter:
     translate: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rotate: np.ndarray = field(default_factory=lambda: np.zeros(3))
     cutoff_angle: float = 20.0       # spot, degrees
-    beam_width: float | None = None  # spot, degrees; None means cutoff_angle * 3/4
+    beam_width: float = 15.0         # spot, degrees (Mitsuba: 3/4 of the cut-off by default)
     shape: "Shape | None" = None     # area: the shape it is attached to
 
 
@@ -246,14 +246,10 @@ class SceneParams(MutableMapping):
     def __getitem__(self, key: str):
         kind, obj, f = self._lookup(key)
         v = getattr(obj, f)
-        if f == "beam_width" and v is None:
-            v = obj.cutoff_angle * 0.75
         return v.copy() if isinstance(v, np.ndarray) else v
 
     def __setitem__(self, key: str, value) -> None:
         kind, obj, f = self._lookup(key)
-        if f == "beam_width" and obj.beam_width is None:
-            obj.beam_width = obj.cutoff_angle * 0.75
         v = _validate(kind, obj, f, key, value)
         if f == "eta" and kind == "bsdf" and obj.type in ("conductor", "roughconductor"):
             v = np.asarray(v, dtype=np.float64)

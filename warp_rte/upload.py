@@ -266,10 +266,7 @@ class DeviceScene:
             self._stacked(ems, "translate", wp.vec3, np.asarray, np.zeros(3)),
             self._stacked(ems, "rotate", wp.vec3, np.asarray, np.zeros(3)),
             self._stacked(ems, "cutoff_angle", float, float, 20.0),
-            # Mitsuba's default beam width is 3/4 of the cut-off angle
-            self._parameters([f"{e.id}.beam_width" for e in ems],
-                             [[e.beam_width if e.beam_width is not None else 0.75 * e.cutoff_angle]
-                              for e in ems], float, [15.0]),
+            self._stacked(ems, "beam_width", float, float, 15.0),
         )
         n = max(len(ems), 1)
         rg = any(a.requires_grad for a in self._emitter_pose[2:])
