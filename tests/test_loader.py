@@ -479,7 +479,7 @@ def test_emitters(tmp_path):
                         '<float name="beam_width" value="10"/></emitter>\n<emitter type="constant"/>'))
     p, sp, sp2, env = s.emitters
     assert p.to_world[:3, 3].tolist() == [1, 2, 3] and p.intensity.tolist() == [5] * 3
-    assert sp.to_world[:3, 3].tolist() == [0, 0, 4] and (sp.cutoff_angle, sp.beam_width) == (20.0, None)
+    assert sp.to_world[:3, 3].tolist() == [0, 0, 4] and (sp.cutoff_angle, sp.beam_width) == (20.0, 15.0)
     assert s.params["sp.beam_width"] == 15.0 and (sp2.cutoff_angle, sp2.beam_width) == (40.0, 10.0)
     assert (env.id, env.radiance.tolist()) == ("emitter_3", [1] * 3)
     refused(tmp_path, '<emitter type="point">\n<point name="position" value="1, 2, 3"/>'
