@@ -21,6 +21,12 @@ from .media import WALK_ESCAPED, WALK_MEDIUM, WALK_REACHED, WALK_SURFACE, Media,
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local, to_world
 
+# Kinds of vertex `bounce` reports (its last outputs).
+VERTEX_NONE = wp.constant(0)
+VERTEX_SURFACE = wp.constant(1)
+VERTEX_MEDIUM = wp.constant(2)
+VERTEX_ESCAPED = wp.constant(3)   # no vertex: the free flight left the scene
+
 # Scattering events the gradient kernel unrolls (Mitsuba's max_depth counts these + 1).
 GRAD_MAX_DEPTH = 16
 wp.set_module_options({"max_unroll": GRAD_MAX_DEPTH})
@@ -61,10 +67,17 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
     `depth`, and, for MIS of emitters hit later, the last scattering position and
     direction pdf (`count_direct`: 1 when an emitter hit is not also found by NEE), and the
     triangle the ray starts on (`o_face`, -1 in a medium or at the camera).
-    Returns the updated state in the same order.
+    Returns the updated state in the same order, then a description of the scattering vertex
+    this step reached (for the boundary terms, kernels/boundary.py; the other kernels ignore
+    it): kind (VERTEX_NONE: the path ended before the free flight, VERTEX_ESCAPED: the free
+    flight left the scene, VERTEX_SURFACE, VERTEX_MEDIUM), its position, the throughput
+    arriving there before the scattering weight (after the free flight's T/p; σs included
+    at a medium vertex), the medium the ray arrived through, the face (-1 in a medium), and
+    the depth before this event. The vertex is reported even when the path ends at it.
     """
     if alive == 0:
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
+               VERTEX_NONE, o, beta, medium, -1, depth
 
     # ---------------- Russian roulette (Mitsuba: q = min(max β, 0.95) past rr_depth)
     if depth > opt.rr_depth:
@@ -76,7 +89,8 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
     if depth >= opt.max_depth:
         alive = 0
     if alive == 0:
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
+               VERTEX_NONE, o, beta, medium, -1, depth
 
     # ---------------- free flight to the next event (through null interfaces)
     outcome, face, t_d, medium, logw, rng = walk(geo, media, media_d, o, d, medium, o_face,
@@ -95,17 +109,20 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
                 mis = power_heuristic(last_pdf, environment_pdf(em))
             L = L + wp.cw_mul(beta, em.radiance[em.env]) * mis
         alive = 0
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
+               VERTEX_ESCAPED, o, beta, medium, -1, depth
 
     if outcome == WALK_MEDIUM:
         # ---------------- real collision in a medium: weight σs(x) (the walk gave T / p)
         x = o + t_d * d
         albedo = media.albedo[medium]
         beta = wp.cw_mul(beta, wp.cw_mul(albedo, sigma_t_at(media, medium, x)))
+        v_beta = beta
         depth = depth + 1
         if depth >= opt.max_depth:
             alive = 0
-            return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
+            return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
+                   VERTEX_MEDIUM, x, beta, medium, -1, depth - 1
         g = media.g[medium]
         g_d = media_d.g[medium]
         ptype = media.phase_type[medium]
@@ -127,7 +144,8 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
         last_pos = detach_v(x)
         last_pdf = pdf_p
         count_direct = 0
-        return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, -1, rng
+        return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, -1, rng, \
+               VERTEX_MEDIUM, x, v_beta, medium, -1, depth - 1
 
     # ---------------- surface: recompute the hit from the live vertices
     t, b1, b2 = ray_triangle(o, d, geo.vertices[geo.indices[3 * face + 0]],
@@ -137,6 +155,8 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
     n_g = face_normal(geo, face)
     n_s = shading_normal(geo, face, b1, b2)
     shape = geo.tri_shape[face]
+    v_beta = beta                                  # throughput arriving at x
+    v_medium = medium                              # the medium the ray arrived through
 
     # ---------------- emission of a hit emitter (one-sided), MIS against NEE
     e = geo.shape_emitter[shape]
@@ -172,7 +192,8 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
     bs = bsdf_sample(bsdfs_d, b, wi_loc_d, u_lobe, u)
     if bs.pdf <= 0.0:
         alive = 0
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng
+        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
+               VERTEX_SURFACE, x, v_beta, v_medium, face, depth
     wo = to_world(frame_d, bs.wo)
     if bs.delta == 1:
         # a deterministic direction: follows the live normal and live wi
@@ -186,7 +207,8 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
     last_pos = detach_v(x)
     last_pdf = bs.pdf
     count_direct = bs.delta
-    return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, face, rng
+    return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, face, rng, \
+           VERTEX_SURFACE, x, v_beta, v_medium, face, depth - 1
 
 
 @wp.func
@@ -216,7 +238,8 @@ def radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Optio
     L = wp.vec3(0.0)
     alive = int(1)
     while alive == 1:
-        o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng = bounce(
+        (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
+         v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
             geo, bsdfs, bsdfs, media, media, em, opt,
             o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
     return L, rng
@@ -263,7 +286,8 @@ def path_kernel(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media
         count_direct = int(1)
         o_face = int(-1)
         for k in range(GRAD_MAX_DEPTH):
-            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng = bounce(
+            (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
+             v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
                 geo, bsdfs, bsdfs_d, media, media_d, em, opt,
                 o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
         acc = acc + L

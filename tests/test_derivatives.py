@@ -114,10 +114,8 @@ def test_white_furnace():
     assert abs(z_g) < 4.0, f"furnace dI/dsigma_t = {np.mean(grads):.4f}, z = {z_g:.2f}"
 
 
-def test_boundary_true_refuses_geometric_parameters():
+def test_unknown_parameter_is_refused():
     scene = wr.load_file(str(REFS / "S3.xml"))
-    with pytest.raises(ValueError, match="boundary"):
-        wr.gradient(scene, np.ones((64, 64, 3), np.float32), ["occluder.translate"], spp=1)
     with pytest.raises(KeyError, match="unknown scene parameter"):
         wr.gradient(scene, np.ones((64, 64, 3), np.float32), ["occluder.sigma_t"], spp=1,
                     boundary=False)

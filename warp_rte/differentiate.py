@@ -6,15 +6,23 @@ gradient buffers (CPU atomics are plain `+=`, warp-notes.md), and the buffers ar
 in chunk order, so a gradient is deterministic whatever the number of threads. The summed
 adjoints of the world-space arrays are then carried to the parameters by the backward
 pass of the scene-setup kernels, recorded on a `wp.Tape`.
+
+With `boundary=True`, geometric parameters (shape and sensor poses, vertex positions, fov)
+also get terms (B) and (C) (warp_rte.boundary): in `gradient` as adjoints of the world
+vertices and camera frame, added to the interior ones before that same backward pass; in
+`derivative_image` in forward mode, from the velocities of those arrays.
 """
 from __future__ import annotations
 
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from typing import Iterable, Sequence
 
 import numpy as np
 import warp as wp
 
+from .boundary import BoundaryTerms, velocities
+from .boundary import unsupported as unsupported_boundary
 from .kernels.volpath import path_kernel
 from .render import check_spp_seed, default_threads, make_options, row_chunks, run_chunks
 from .scene import Scene
@@ -32,13 +40,36 @@ def _is_geometric(scene: Scene, name: str) -> bool:
     return name.rsplit(".", 1)[1] in _GEOMETRIC.get(kind, ())
 
 
-def _check_boundary(scene: Scene, names: Iterable[str], boundary: bool) -> None:
-    geometric = [n for n in names if _is_geometric(scene, n)]
-    if boundary and geometric:
+def _check_boundary(scene: Scene, names: Iterable[str], boundary: bool) -> list[str]:
+    """The geometric names among `names` (those with boundary terms, when `boundary`).
+
+    Raises for the poses of point and spot lights with boundary=True: their hard shadows
+    move discontinuities that are not projections of mesh edges, which warp_rte.boundary
+    does not sample."""
+    names = list(names)
+    if not boundary:
+        return []
+    bad = unsupported_boundary(scene, names)
+    if bad:
         raise ValueError(
-            f"boundary=True for {geometric}: the boundary terms (B) and (C) of moving geometry "
-            "are not available in this version; pass boundary=False for the interior term (A) "
-            "alone (it misses the derivative along silhouettes and shadow edges)")
+            f"boundary=True for {bad}: the boundary terms of a moving point or spot light (its "
+            "hard shadow edges) are not available in this version; pass boundary=False for the "
+            "interior term (A) alone (it misses the derivative along those shadow edges)")
+    geometric = [n for n in names if _is_geometric(scene, n)]
+    if geometric and any(e.type in ("point", "spot") for e in scene.emitters):
+        warnings.warn(
+            f"boundary terms for {geometric}: the hard shadows of point and spot lights are "
+            "discontinuities that are not projections of mesh edges; their motion is not "
+            "included (area lights and the environment are)", UserWarning, stacklevel=3)
+    return geometric
+
+
+def _edge_counts(spp: int, sppe: int | None, sppse: int | None) -> tuple[int, int]:
+    sppe = spp if sppe is None else int(sppe)
+    sppse = spp if sppse is None else int(sppse)
+    if sppe < 0 or sppse < 0:
+        raise ValueError(f"sppe and sppse must be >= 0, got {sppe}, {sppse}")
+    return sppe, sppse
 
 
 def _is_float_array(v) -> bool:
@@ -157,13 +188,18 @@ class Differentiator:
 def gradient(scene: Scene, image_adjoint: np.ndarray, params: Sequence[str],
              spp: int | None = None, seed: int = 0, boundary: bool = True,
              sensor: str | None = None, threads: int | None = None, progress: bool = False,
-             device: str = "cpu") -> dict[str, np.ndarray | float]:
+             device: str = "cpu", sppe: int | None = None,
+             sppse: int | None = None) -> dict[str, np.ndarray | float]:
     """∂loss/∂π for every name in `params`, in one backward pass.
 
     image_adjoint: (H, W, 3) ∂loss/∂I. Returns {name: gradient}, each shaped like
     `scene.params[name]` (a float for scalars). `boundary=False` keeps only term (A).
+    With `boundary=True`, geometric parameters get terms (B) and (C) (warp_rte.boundary):
+    `sppe` camera edge samples per pixel and `sppse` edge-sampling camera paths per pixel
+    (both default to spp); their adjoints of the world vertices and camera frame join the
+    interior ones in the same backward pass.
     """
-    _check_boundary(scene, params, boundary)
+    geometric = _check_boundary(scene, params, boundary)
     D = Differentiator(scene, params, spp, seed, sensor, threads, device)
     adj = np.asarray(image_adjoint, dtype=np.float32)
     if adj.shape != (D.H, D.W, 3):
@@ -188,20 +224,30 @@ def gradient(scene: Scene, image_adjoint: np.ndarray, params: Sequence[str],
         for live, a in bufs[p0].pairs():
             g = a.numpy()
             total[id(live)] = total[id(live)] + g if id(live) in total else g
+    if geometric:
+        e, se = _edge_counts(D.spp, sppe, sppse)
+        terms = BoundaryTerms(D.ds, geometric, seed, e, se, D.threads)
+        for key, g in terms.adjoints(adj).items():
+            total[key] = total[key] + g if key in total else g
     return D.leaf_gradients(total)
 
 
 def derivative_image(scene: Scene, param: str, direction=None, spp: int | None = None,
                      seed: int = 0, boundary: bool = True, sensor: str | None = None,
                      threads: int | None = None, progress: bool = False,
-                     device: str = "cpu") -> np.ndarray:
+                     device: str = "cpu", sppe: int | None = None,
+                     sppse: int | None = None) -> np.ndarray:
     """Per-pixel derivative ∂I/∂π · direction, computed by the estimator (not by finite
     differences): each pixel and channel is one reverse pass of the path kernel.
 
     direction: required for a vector parameter (same shape as the value); a scalar
     parameter's direction defaults to 1. Returns (H, W, 3) float32.
+    With `boundary=True`, a geometric parameter also gets terms (B) and (C), in forward
+    mode from the velocities of the world vertices and camera frame (`sppe`, `sppse`: see
+    `gradient`). The interior part of a pose is then dotted with the same velocities
+    instead of going through the setup tape pixel by pixel (the same numbers, faster).
     """
-    _check_boundary(scene, [param], boundary)
+    geometric = _check_boundary(scene, [param], boundary)
     value = scene.params[param]
     if direction is None:
         if np.ndim(value) != 0:
@@ -212,6 +258,7 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
         raise ValueError(f"direction has shape {direction.shape}; {param} has shape {np.shape(value)}")
     D = Differentiator(scene, [param], spp, seed, sensor, threads, device)
     leaf = D.ds.leaf(param)[0]
+    vel = velocities(D.ds, param, direction) if geometric else None
     n_pix = D.W * D.H
     out = np.zeros((n_pix, 3), np.float32)
     batch = 4 * D.threads
@@ -245,6 +292,10 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
                 grads = {id(live): a.numpy() for live, a in bufs[k].pairs()}
                 if id(leaf) in grads:       # a parameter the path kernel reads directly
                     g = D.extract(param, grads[id(leaf)])
+                elif vel is not None and all(key in vel for key in grads):
+                    # a pose with known velocities of the live arrays: J·direction
+                    out[p, c] = float(sum(np.sum(g64 * vel[key]) for key, g64 in grads.items()))
+                    continue
                 else:                       # a pose: through the setup tape, serially
                     g = D.leaf_gradients(grads)[param]
                 out[p, c] = float(np.sum(np.asarray(g) * direction))
@@ -255,4 +306,9 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
             pool.shutdown()
         if bar is not None:
             bar.close()
-    return out.reshape(D.H, D.W, 3)
+    out = out.reshape(D.H, D.W, 3)
+    if geometric:
+        e, se = _edge_counts(D.spp, sppe, sppse)
+        terms = BoundaryTerms(D.ds, geometric, seed, e, se, D.threads)
+        out = out + terms.derivative_image_from(vel)
+    return out
