@@ -167,16 +167,19 @@ class InverseProblem:
     reparam: {"<id>.<field>": "log" | "none"}; parameters not named use "none".
     loss: "l2" or "pyramid" (`pyramid_levels` levels; see optim.losses).
     spp: samples per pixel of every render and gradient (default: each sensor's own).
-    boundary: passed to warp_rte.gradient. In this version it must be False for geometric
-        parameters (shape/sensor/emitter translate, rotate, vertex_positions; sensor fov);
-        the first evaluation raises otherwise.
+    boundary: passed to warp_rte.gradient: True adds the boundary terms (B) and (C) for
+        geometric parameters (shape and sensor poses, vertex positions, fov); False keeps the
+        interior term (A) alone, which is exact for parameters that move no edge.
+    sppe, sppse: the boundary terms' camera edge samples and edge-sampling paths per pixel
+        (warp_rte.gradient; default spp).
     threads: CPU threads of the renderer (default: its choice).
     """
 
     def __init__(self, scene: wr.Scene, targets: Mapping[str, np.ndarray],
                  params: Mapping[str, tuple], loss: str = "l2", spp: int | None = None,
                  boundary: bool = True, reparam: Mapping[str, str] | None = None,
-                 pyramid_levels: int = losses.DEFAULT_LEVELS, threads: int | None = None):
+                 pyramid_levels: int = losses.DEFAULT_LEVELS, threads: int | None = None,
+                 sppe: int | None = None, sppse: int | None = None):
         if not targets:
             raise ValueError("an inverse problem needs at least one target image")
         if not params:
@@ -187,8 +190,9 @@ class InverseProblem:
         extra = sorted(set(reparam) - set(params))
         if extra:
             raise ValueError(f"reparameterisation given for {extra}, which are not among the parameters {list(params)}")
-        if spp is not None and (not isinstance(spp, (int, np.integer)) or spp < 1):
-            raise ValueError(f"spp must be a positive integer, got {spp!r}")
+        for key, v in (("spp", spp), ("sppe", sppe), ("sppse", sppse)):
+            if v is not None and (not isinstance(v, (int, np.integer)) or v < 1):
+                raise ValueError(f"{key} must be a positive integer, got {v!r}")
         self.scene = scene
         self.targets = {sid: check_target(scene, sid, img) for sid, img in targets.items()}
         if loss == "pyramid":
@@ -208,6 +212,8 @@ class InverseProblem:
         self.pyramid_levels = pyramid_levels
         self.spp = spp
         self.boundary = boundary
+        self.sppe = sppe
+        self.sppse = sppse
         self.threads = threads
         self.x0 = np.concatenate([p.to_unit(scene.params[p.name]) for p in self.parameters])
         self.x0 = np.clip(self.x0, 0.0, 1.0)
@@ -260,7 +266,8 @@ class InverseProblem:
             total += loss
             if gradient:
                 g = wr.gradient(self.scene, adjoint, self.names, spp=self.spp, seed=gradient_seed(seed),
-                                boundary=self.boundary, sensor=sid, threads=self.threads)
+                                boundary=self.boundary, sensor=sid, threads=self.threads,
+                                sppe=self.sppe, sppse=self.sppse)
                 for name in grads:
                     grads[name] += np.asarray(g[name], dtype=np.float64).reshape(-1)
         if not gradient:
@@ -280,4 +287,5 @@ class InverseProblem:
         return {"params": [{"name": p.name, "lower": p.lower.tolist(), "upper": p.upper.tolist(),
                             "reparam": p.reparam} for p in self.parameters],
                 "x0": self.x0.tolist(), "loss": self.loss, "pyramid_levels": self.pyramid_levels,
-                "spp": self.spp, "boundary": self.boundary, "targets_sha256": h.hexdigest()}
+                "spp": self.spp, "boundary": self.boundary, "sppe": self.sppe,
+                "sppse": self.sppse, "targets_sha256": h.hexdigest()}

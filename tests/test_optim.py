@@ -92,7 +92,7 @@ class FakeRenderer:
         return self.image(scene, sensor)
 
     def gradient(self, scene, image_adjoint, params, spp=None, seed=0, boundary=True,
-                 sensor=None, threads=None, progress=False):
+                 sensor=None, threads=None, progress=False, sppe=None, sppse=None):
         self.gradient_seeds.append(seed)
         k = 1.0 if sensor in (None, "camera") else 0.5
         adj = np.asarray(image_adjoint, dtype=np.float64)
@@ -327,10 +327,14 @@ def test_checkpoint_resume_exact_on_fake(fake, tmp_path):
 
 
 def test_objective_errors_are_not_nlopt_errors():
-    """boundary=True with a geometric parameter: the gradient's own ValueError comes out."""
-    scene = fog_box(res=4)
+    """boundary=True for a point light's position (its hard shadows are not mesh edges, so
+    the boundary terms refuse it): the gradient's own ValueError comes out."""
+    scene = wr.load_dict({"type": "scene",
+                          "camera": {"type": "perspective", "film": {"type": "hdrfilm", "width": 4, "height": 4}},
+                          "floor": {"type": "rectangle", "to_world": {"translate": [0, 0, 3]}},
+                          "bulb": {"type": "point", "position": [0, 0, 1], "intensity": 1.0}})
     p = optim.InverseProblem(scene, {"camera": np.zeros((4, 4, 3))},
-                             {"box.translate": (-0.1, 0.1)}, spp=1, boundary=True)
+                             {"bulb.translate": (-0.1, 0.1)}, spp=1, boundary=True)
     with pytest.raises(ValueError, match="boundary=True for"):
         optim.solve(p, method="LD_MMA", max_iter=3, progress=False)
 

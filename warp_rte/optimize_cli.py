@@ -8,7 +8,9 @@
     spp = 8                            # default: each sensor's sample_count
     loss = "l2"                        # or "pyramid" (default l2)
     pyramid_levels = 4                 # loss "pyramid" only (default 4)
-    boundary = false                   # default true; false is required for geometric params
+    boundary = true                    # default true: terms (B), (C) for geometric params
+    sppe = 8                           # boundary terms: camera edge samples per pixel
+    sppse = 8                          #   and edge-sampling paths per pixel (default: spp)
     lr = 0.02                          # Adam's rate / nlopt's initial step, normalised units
     xtol_rel = 1e-4                    # nlopt stopping tolerances (optional)
     ftol_rel = 1e-6
@@ -59,7 +61,7 @@ from warp_rte.optim.problem import LOSSES, REPARAMS, SEED_LIMIT, check_target, m
 from warp_rte.optim.solve import check_method
 
 _TOP_KEYS = {"scene", "output", "method", "iterations", "seed", "spp", "loss", "pyramid_levels",
-             "boundary", "lr", "xtol_rel", "ftol_rel", "final_spp", "defaults", "targets", "params"}
+             "boundary", "sppe", "sppse", "lr", "xtol_rel", "ftol_rel", "final_spp", "defaults", "targets", "params"}
 _TARGET_KEYS = {"file", "render_at", "spp", "seed"}
 _PARAM_KEYS = {"bounds", "start", "reparam", "lr", "truth"}
 _MISSING = object()
@@ -265,6 +267,8 @@ def _run_file(path: Path, resume: bool, threads: int | None,
         raise ProblemFileError(f"{path}: loss: unknown loss {loss!r}; expected one of {', '.join(LOSSES)}")
     levels = _positive_int(top, "pyramid_levels", DEFAULT_LEVELS)
     boundary = top.get("boundary", (bool,), True)
+    sppe = _positive_int(top, "sppe", None)
+    sppse = _positive_int(top, "sppse", None)
     lr = top.get("lr", (int, float), None)
     tolerances = {k: top.get(k, (int, float), None) for k in ("xtol_rel", "ftol_rel")}
     output = path.parent / top.get("output", (str,))
@@ -279,7 +283,8 @@ def _run_file(path: Path, resume: bool, threads: int | None,
     truth = {name: given_truth.get(name, truth.get(name)) for name in bounds}
     truth = {k: v for k, v in truth.items() if v is not None}
     problem = optim.InverseProblem(scene, targets, bounds, loss=loss, spp=spp, boundary=boundary,
-                                   reparam=reparam, pyramid_levels=levels, threads=threads)
+                                   reparam=reparam, pyramid_levels=levels, threads=threads,
+                                   sppe=sppe, sppse=sppse)
     if rates:
         lr = {name: rates.get(name, lr) for name in bounds if name in rates or lr is not None}
     output.mkdir(parents=True, exist_ok=True)
@@ -287,7 +292,7 @@ def _run_file(path: Path, resume: bool, threads: int | None,
         result = optim.solve(problem, method=method, max_iter=iterations, seed=seed, lr=lr,
                              checkpoint=output / "checkpoint.json", resume=resume, progress=progress,
                              **{k: v for k, v in tolerances.items() if v is not None})
-    except ValueError as e:       # e.g. boundary = true with a geometric parameter
+    except ValueError as e:       # e.g. boundary = true for a point light's pose
         raise ProblemFileError(f"{path}: {e}") from None
     _write_outputs(output, path, problem, result, truth, final_spp, threads)
     return result, output, truth
