@@ -6,16 +6,25 @@ tracking for transmittance, with a constant majorant (estimator.md §3.5).
 
 Differentiation (warp-notes.md): the tracking loops are dynamic, so nothing that carries
 gradient may be carried from one iteration to the next. Every weight of the walk along one
-ray is therefore accumulated as a *sum of logarithms*, each term a function of values that
-are not loop-carried (the ray's live origin and direction, the live vertices of the crossed
-face, the live medium arrays); the caller takes `exp` of the sum. Positions inside the loop
-are detached distances along the live ray (the spatial form of estimator.md (A)).
+ray is therefore accumulated as a *sum of logarithms*; the caller takes `exp` of the sum.
+Inside the loop, a term may depend on the live medium arrays and on the live ray at a
+detached distance t (x = o + t d, the spatial form of estimator.md (A)), but not on a
+loop-carried index: Warp's adjoint of a dynamic loop replays the body with such indices at
+their *updated* values (measured: the derivative of Σ g(prev) with prev = the previous
+iteration's index came out as Σ g(prev + 1)). So the distances to the crossed faces, which
+depend on the loop-carried face index, are detached in the loop, and their derivative is
+added after it: a segment boundary b between media with extinction σ⁻ and σ⁺ contributes
+(σ⁺(x_b) - σ⁻(x_b)) (b(π) - b_detached) to the log weight (zero in value; its derivative is
+∂T/∂b = -σ T at each end of each segment), for up to MAX_LIVE_CROSSINGS crossings a ray.
 """
 import warp as wp
 
 from .autodiff import detach_f, detach_v
 from .constants import MEDIUM_HETEROGENEOUS, MEDIUM_HOMOGENEOUS
 from .geometry import Geometry, face_distance, find_face, medium_after
+
+# Crossings of index-matched interfaces per ray whose motion is differentiated (walk).
+MAX_LIVE_CROSSINGS = wp.constant(4)
 
 
 @wp.struct
@@ -102,26 +111,22 @@ WALK_REACHED = wp.constant(3)    # reached t_max unblocked (transmittance mode)
 
 
 @wp.func
-def segment_log_weight(media: Media, media_d: Media, m: int, o: wp.vec3, d: wp.vec3,
-                       t0: float, t1: float, t0_d: float, t1_d: float, sampled: int,
+def segment_log_weight(media: Media, media_d: Media, m: int, length: float, sampled: int,
                        collided: int):
-    """log of the weight of one medium segment [t0, t1] of the ray o + t d.
-
-    Homogeneous (transmittance T = exp(-σt (t1 - t0)), estimator.md (A): ∂T = -T Σt):
-      transmittance mode:        log T(π)
-      free flight, passed:       log T(π) - log P_d,  P_d = mean_c exp(-σt_c,d (t1 - t0))
-      free flight, collided:     log T(π) - log p_d,  p_d = mean_c σt_c,d exp(-σt_c,d (t1 - t0))
+    """log of the weight of one homogeneous segment of detached `length` (the motion of its
+    ends is added by `walk`):
+      transmittance mode:        log T(π),  T = exp(-σt length)  (estimator.md (A): ∂T = -T Σt)
+      free flight, passed:       log T(π) - log P_d,  P_d = mean_c exp(-σt_c,d length)
+      free flight, collided:     log T(π) - log p_d,  p_d = mean_c σt_c,d exp(-σt_c,d length)
         (spectral MIS over the channel that was used to sample; σs is applied by the caller)
     Heterogeneous segments are weighted inside `walk` by the null-collision loop.
-    Returns the log weight (RGB, differentiable).
+    Returns the log weight (RGB, differentiable in the medium's parameters).
     """
-    sig = sigma_t_at(media, m, o)
-    sig_d = sigma_t_at(media_d, m, detach_v(o))
-    length = t1 - t0
-    length_d = t1_d - t0_d
-    logw = -sig * length
+    x = wp.vec3(0.0)                         # a homogeneous σt does not depend on position
+    logw = -sigma_t_at(media, m, x) * length
     if sampled == 1:
-        tr_d = wp.vec3(wp.exp(-sig_d[0] * length_d), wp.exp(-sig_d[1] * length_d), wp.exp(-sig_d[2] * length_d))
+        sig_d = sigma_t_at(media_d, m, x)
+        tr_d = wp.vec3(wp.exp(-sig_d[0] * length), wp.exp(-sig_d[1] * length), wp.exp(-sig_d[2] * length))
         if collided == 1:
             tr_d = wp.cw_mul(tr_d, sig_d)
         p_d = wp.max(mean3(tr_d), 1.0e-30)
@@ -130,30 +135,54 @@ def segment_log_weight(media: Media, media_d: Media, m: int, o: wp.vec3, d: wp.v
 
 
 @wp.func
-def walk(geo: Geometry, media: Media, media_d: Media,
+def medium_sigma(media: Media, m: int, x: wp.vec3) -> wp.vec3:
+    """σt(x) of medium m, 0 outside any medium (m = -1)."""
+    if m < 0:
+        return wp.vec3(0.0)
+    return sigma_t_at(media, m, x)
+
+
+@wp.func
+def boundary_log_weight(geo: Geometry, face: int, o: wp.vec3, d: wp.vec3, t_d: float,
+                        jump: wp.vec3) -> wp.vec3:
+    """jump · (t(π) - t_d): zero in value, the derivative of the log transmittance for a
+    crossing of `face` at detached distance t_d where σt jumps by `jump` (-1: no crossing)."""
+    if face < 0:
+        return wp.vec3(0.0)
+    return jump * (face_distance(geo, face, o, d) - t_d)
+
+
+@wp.func
+def walk_loop(geo: Geometry, media: Media, media_d: Media,
          o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
          rng: wp.uint32):
-    """Follow the ray o + t d from t = 0 through index-matched (null) interfaces.
-
-    start_face: the triangle the origin lies on (-1 for a point inside a medium); it is
-    never hit again, and crossed interfaces likewise.
-
-    sampled = 1: free-flight sampling; stops at a real collision in a medium, at the first
-                 non-null surface, or on escaping.
-    sampled = 0: transmittance to t_max; stops at t_max or at a blocking surface.
-    Returns (outcome, face, t (detached distance of the event), medium at the event,
-    log weight (RGB, differentiable), rng).
-    """
+    """The dynamic loop of `walk`: its outputs, then the first MAX_LIVE_CROSSINGS crossings
+    (face or -1, detached distance, jump of σt) for walk to differentiate. A separate
+    function because Warp's adjoint of code *after* a dynamic loop, in the same function,
+    sees the loop's variables at their initial values (measured); returned from a call,
+    they are recomputed."""
     o_d = detach_v(o)
     d_d = detach_v(d)
     logw = wp.vec3(0.0)
     outcome = int(-1)
     t_cur = float(0.0)        # detached distance of the current segment's start
-    prev_face = int(-1)       # face the current segment starts on (-1: the ray's origin)
     skip = start_face
     face_out = int(-1)
     t_out = float(t_max)
     n_cross = int(0)
+    # the first MAX_LIVE_CROSSINGS crossings: face, detached distance, jump σ⁺ - σ⁻ there
+    c_face0 = int(-1)
+    c_face1 = int(-1)
+    c_face2 = int(-1)
+    c_face3 = int(-1)
+    c_t0 = float(0.0)
+    c_t1 = float(0.0)
+    c_t2 = float(0.0)
+    c_t3 = float(0.0)
+    c_jump0 = wp.vec3(0.0)
+    c_jump1 = wp.vec3(0.0)
+    c_jump2 = wp.vec3(0.0)
+    c_jump3 = wp.vec3(0.0)
     while outcome < 0:
         face, t_hit = find_face(geo, o_d, d_d, t_cur, t_max, skip)
         t_end = t_hit           # detached end of this segment
@@ -162,14 +191,6 @@ def walk(geo: Geometry, media: Media, media_d: Media,
         hit_null = int(0)
         if face >= 0:
             hit_null = geo.shape_null[geo.tri_shape[face]]
-        # live distances of the segment's ends (spatial form: measured from the live origin)
-        t0 = float(0.0)
-        if prev_face >= 0:
-            t0 = face_distance(geo, prev_face, o, d)
-        t1 = float(t_max)
-        if face >= 0:
-            t1 = face_distance(geo, face, o, d)
-        t0_d = detach_f(t0)
         if medium >= 0:
             if media.type[medium] == MEDIUM_HOMOGENEOUS:
                 collided = int(0)
@@ -185,9 +206,9 @@ def walk(geo: Geometry, media: Media, media_d: Media,
                         t_out = t_cur + s
                         outcome = WALK_MEDIUM
                 if collided == 1:
-                    logw = logw + segment_log_weight(media, media_d, medium, o, d, t0, t_out, t0_d, t_out, 1, 1)
+                    logw = logw + segment_log_weight(media, media_d, medium, t_out - t_cur, 1, 1)
                 elif face >= 0 or sampled == 0:
-                    logw = logw + segment_log_weight(media, media_d, medium, o, d, t0, t1, t0_d, t_end, sampled, 0)
+                    logw = logw + segment_log_weight(media, media_d, medium, t_end - t_cur, sampled, 0)
             else:
                 # delta tracking (sampled) / ratio tracking (transmittance) with majorant μ
                 mu = wp.max(media_d.majorant[medium], 1.0e-30)
@@ -233,11 +254,64 @@ def walk(geo: Geometry, media: Media, media_d: Media,
                 t_out = t_hit
             else:
                 # cross the index-matched interface
-                medium = medium_after(geo, face, d_d, medium)
+                m_next = medium_after(geo, face, d_d, medium)
+                x_c = o_d + t_hit * d_d
+                jump = medium_sigma(media_d, m_next, x_c) - medium_sigma(media_d, medium, x_c)
+                if n_cross == 0:
+                    c_face0 = face
+                    c_t0 = t_hit
+                    c_jump0 = jump
+                elif n_cross == 1:
+                    c_face1 = face
+                    c_t1 = t_hit
+                    c_jump1 = jump
+                elif n_cross == 2:
+                    c_face2 = face
+                    c_t2 = t_hit
+                    c_jump2 = jump
+                elif n_cross == 3:
+                    c_face3 = face
+                    c_t3 = t_hit
+                    c_jump3 = jump
+                medium = m_next
                 t_cur = t_hit
-                prev_face = face
                 skip = face
                 n_cross = n_cross + 1
                 if n_cross > 1024:
                     outcome = WALK_SURFACE     # a degenerate ray stuck in coplanar faces
+    return (outcome, face_out, t_out, medium, logw, rng, c_face0, c_face1, c_face2, c_face3,
+            c_t0, c_t1, c_t2, c_t3, c_jump0, c_jump1, c_jump2, c_jump3)
+
+
+@wp.func
+def walk(geo: Geometry, media: Media, media_d: Media,
+         o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
+         rng: wp.uint32):
+    """Follow the ray o + t d from t = 0 through index-matched (null) interfaces.
+
+    start_face: the triangle the origin lies on (-1 for a point inside a medium); it is
+    never hit again, and crossed interfaces likewise.
+
+    sampled = 1: free-flight sampling; stops at a real collision in a medium, at the first
+                 non-null surface, or on escaping.
+    sampled = 0: transmittance to t_max; stops at t_max or at a blocking surface.
+    Returns (outcome, face, t (detached distance of the event), medium at the event,
+    log weight (RGB, differentiable), rng).
+    """
+    (outcome, face_out, t_out, medium, logw, rng, c_face0, c_face1, c_face2, c_face3,
+     c_t0, c_t1, c_t2, c_t3, c_jump0, c_jump1, c_jump2, c_jump3) = walk_loop(
+        geo, media, media_d, o, d, medium, start_face, t_max, sampled, rng)
+    o_d = detach_v(o)
+    d_d = detach_v(d)
+    # ---------------- motion of the segment ends (see the module docstring), outside the loop
+    logw = logw + boundary_log_weight(geo, c_face0, o, d, c_t0, c_jump0)
+    logw = logw + boundary_log_weight(geo, c_face1, o, d, c_t1, c_jump1)
+    logw = logw + boundary_log_weight(geo, c_face2, o, d, c_t2, c_jump2)
+    logw = logw + boundary_log_weight(geo, c_face3, o, d, c_t3, c_jump3)
+    if medium >= 0:
+        sig_end = medium_sigma(media_d, medium, o_d + t_out * d_d)
+        if outcome == WALK_SURFACE and face_out >= 0:
+            logw = logw - sig_end * (face_distance(geo, face_out, o, d) - t_out)   # the end is a surface
+        elif outcome == WALK_REACHED:
+            logw = logw - sig_end * (t_max - detach_f(t_max))                    # the end is t_max
     return outcome, face_out, t_out, medium, logw, rng
