@@ -70,13 +70,32 @@ def face_probability(em: Emitters, k: int, e: int) -> float:
 
 
 @wp.func
+def area_emitter_pdf(geo: Geometry, em: Emitters, e: int, face: int, x_prev: wp.vec3,
+                     y: wp.vec3, n: wp.vec3) -> float:
+    """Solid-angle pdf with which NEE from x_prev samples the point y on `face`.
+
+    Live in the geometry: MIS weights must be the same function of the path in both
+    techniques for every parameter value, or their sum is 1 only at the current one and
+    the derivative of a moving vertex or light is biased. NEE samples are attached to the
+    light, BSDF/phase samples to directions, so frozen weights would not sum to 1 as the
+    path moves."""
+    v = y - x_prev
+    d2 = wp.dot(v, v)
+    cos_y = wp.abs(wp.dot(n, v)) / wp.sqrt(d2)
+    # the same formula as sample_emitter: an emitter's faces are contiguous in tri_face
+    k = em.tri_begin[e] + face - em.tri_face[em.tri_begin[e]]
+    p_area = face_probability(em, k, e) / (float(em.count) * face_area(geo, face))
+    return p_area * d2 / wp.max(cos_y, 1.0e-12)
+
+
+@wp.func
 def sample_emitter(geo: Geometry, em: Emitters, x: wp.vec3, rng: wp.uint32):
     """Next-event estimation from the point x (live).
 
     Returns (wi: unit direction from x to the emitter (live), dist: distance (live; 1e30
     for the environment), weight: Le · G / p as RGB (live; the receiving cosine and the
-    BSDF or phase function are the caller's), pdf: solid-angle pdf (detached; 0 for delta
-    lights), rng).
+    BSDF or phase function are the caller's), pdf: solid-angle pdf, for MIS only (live, as
+    `area_emitter_pdf`; 0 for delta lights), rng).
     """
     wi = wp.vec3(0.0, 0.0, 1.0)
     dist = float(1.0e30)
@@ -105,7 +124,7 @@ def sample_emitter(geo: Geometry, em: Emitters, x: wp.vec3, rng: wp.uint32):
             jac = face_area(geo, face) / area_d
             p_area_d = p_select * face_probability(em, k, e) / area_d
             weight = em.radiance[e] * (cos_y * jac / (dist * dist * p_area_d))
-            pdf = detach_f(p_area_d * dist * dist / cos_y)
+            pdf = area_emitter_pdf(geo, em, e, face, x, y, n)
     elif kind == EMITTER_CONSTANT:
         wi = square_to_uniform_sphere(u)
         pdf = p_select * INV_FOUR_PI
@@ -119,19 +138,6 @@ def sample_emitter(geo: Geometry, em: Emitters, x: wp.vec3, rng: wp.uint32):
             w_local = wp.transpose(em.frame[e]) * (-wi)
             weight = weight * spot_falloff(em, e, w_local)
     return wi, dist, weight, pdf, rng
-
-
-@wp.func
-def area_emitter_pdf(geo: Geometry, em: Emitters, e: int, face: int, x_prev: wp.vec3,
-                     y: wp.vec3, n: wp.vec3) -> float:
-    """Detached solid-angle pdf with which NEE from x_prev samples the point y on `face`."""
-    v = detach_v(y) - detach_v(x_prev)
-    d2 = wp.dot(v, v)
-    cos_y = wp.abs(wp.dot(detach_v(n), v)) / wp.sqrt(d2)
-    # the same formula as sample_emitter: an emitter's faces are contiguous in tri_face
-    k = em.tri_begin[e] + face - em.tri_face[em.tri_begin[e]]
-    p_area = face_probability(em, k, e) / (float(em.count) * detach_f(face_area(geo, face)))
-    return p_area * d2 / wp.max(cos_y, 1.0e-12)
 
 
 @wp.func

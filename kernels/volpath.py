@@ -134,15 +134,17 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
                 fp = phase_eval(ptype, g, wi_view, wl)
                 mis = float(1.0)
                 if pdf_l > 0.0:
-                    mis = power_heuristic(pdf_l, phase_eval(ptype, g_d, detach_v(wi_view), detach_v(wl)))
+                    mis = power_heuristic(pdf_l, phase_eval(ptype, g, wi_view, wl))   # live, as pdf_l
                 L = L + wp.cw_mul(beta, wp.cw_mul(T, le_w)) * (fp * mis)
         # ---------------- phase sampling: weight fp(π) / fp_detached
         u = wp.vec2(wp.randf(rng), wp.randf(rng))
         wo = phase_sample(ptype, g_d, detach_v(wi_view), u)
         pdf_p = phase_eval(ptype, g_d, detach_v(wi_view), wo)
-        beta = beta * (phase_eval(ptype, g, wi_view, wo) / pdf_p)
-        last_pos = detach_v(x)
-        last_pdf = pdf_p
+        fp_wo = phase_eval(ptype, g, wi_view, wo)
+        beta = beta * (fp_wo / pdf_p)
+        # MIS state for an emitter hit next: live, like NEE's weight (area_emitter_pdf)
+        last_pos = x
+        last_pdf = fp_wo
         count_direct = 0
         return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, -1, rng, \
                VERTEX_MEDIUM, x, v_beta, medium, -1, depth - 1
@@ -183,7 +185,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
                                    medium_after(geo, face, detach_v(wl), medium), face, rng)
             mis = float(1.0)
             if pdf_l > 0.0:
-                mis = power_heuristic(pdf_l, bsdf_pdf(bsdfs_d, b, wi_loc_d, detach_v(wl_loc)))
+                mis = power_heuristic(pdf_l, bsdf_pdf(bsdfs, b, wi_loc, wl_loc))   # live, as pdf_l
             L = L + wp.cw_mul(wp.cw_mul(beta, f), wp.cw_mul(T, le_w)) * mis
 
     # ---------------- BSDF sampling: weight f(π)|cos| / p_detached
@@ -200,12 +202,14 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
         bs_live = bsdf_sample(bsdfs, b, wi_loc, u_lobe, u)
         wo = to_world(frame, bs_live.wo)
         beta = wp.cw_mul(beta, bsdf_delta_weight(bsdfs, b, wi_loc, bs_live.wo, bs.lobe)) / bs.pdf
+        last_pdf = bs.pdf              # unused: count_direct = 1
     else:
-        beta = wp.cw_mul(beta, bsdf_eval(bsdfs, b, wi_loc, to_local(frame, wo))) / bs.pdf
+        wo_loc = to_local(frame, wo)
+        beta = wp.cw_mul(beta, bsdf_eval(bsdfs, b, wi_loc, wo_loc)) / bs.pdf
+        last_pdf = bsdf_pdf(bsdfs, b, wi_loc, wo_loc)     # live MIS state, as for media
     medium = medium_after(geo, face, detach_v(wo), medium)
     depth = depth + 1
-    last_pos = detach_v(x)
-    last_pdf = bs.pdf
+    last_pos = x
     count_direct = bs.delta
     return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, face, rng, \
            VERTEX_SURFACE, x, v_beta, v_medium, face, depth - 1

@@ -285,7 +285,10 @@ def test_area_emitter_chi2(name, shape, flat, m):
     assert good.mean() > 0.99
     rel = np.abs(s["pdf"][ok][good] / pdf_ref[good] - 1.0)
     assert np.all(rel <= rel_cdf[good] + 2e-3), f"pdf != d²/(A cos): worst relative difference {rel.max():.2e}"
-    np.testing.assert_allclose(s["weight"][ok] * s["pdf"][ok, None], np.broadcast_to(LE, (ok.sum(), 3)), rtol=1e-4)
+    # weight = Le / pdf, the two written with different float32 roundings of cos θ_y
+    # (weight: -n·wi; pdf: |n·v| / |v|, as area_emitter_pdf computes it for MIS)
+    rel = np.abs(s["weight"][ok] * s["pdf"][ok, None] / LE - 1.0).max(axis=1)
+    assert np.all(rel <= 1e-5 + 1e-6 / np.abs(cos_y)), f"weight · pdf != Le: worst {rel.max():.2e}"
 
     # ---- E[weight] = ∫ Le cos / (p d²) dA over the part facing x
     w = s["weight"]
