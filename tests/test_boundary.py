@@ -380,3 +380,33 @@ def test_moving_wall_in_fog_needs_term_c():
     assert_agrees(ours, fd, "fog wall", tile=4)
     c = part(scene, name, d, ("C",), range(16), 64)
     assert_disagrees(ours - c, fd, "fog wall without (C)", tile=4)
+
+
+def camera_fog(res=24):
+    """examples/scenes/camera_fog.xml: a fog box beside a block on a floor before a wall,
+    every edge in view moving with the camera."""
+    return wr.load_file(str(REFS.parents[2] / "examples" / "scenes" / "camera_fog.xml"), res=str(res))
+
+
+def light_in_fog(res=16):
+    """fog_wall without the wall: the light hangs inside the fog, so phase-sampled paths hit
+    it within the medium, where MIS weights vary fastest with the vertex position."""
+    spec = fog_wall(res)
+    del spec["wall"]
+    return wr.load_dict(spec)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("which,direction", [("camera_fog", (1.0, 0.0, 0.0)), ("camera_fog", (0.0, 0.0, 1.0)),
+                                             ("light_in_fog", (0.0, 0.0, 1.0))])
+def test_camera_translation_in_media_matches_finite_differences(which, direction):
+    """Camera translation where the view crosses a fog box's faces (camera_fog) and where a
+    light sits inside the fog (light_in_fog), against FD (h = 1e-2, common random numbers),
+    image sum within 3σ and tiles. Before two fixes the sums were off by 12-54σ: distances to
+    crossed null faces carried no derivative (a Warp adjoint trap, tests/test_walk_gradient.py),
+    and frozen MIS weights do not sum to 1 once a vertex moves (kernels/emitters.py)."""
+    scene = camera_fog() if which == "camera_fog" else light_in_fog()
+    d = np.asarray(direction)
+    fd = fd_images(scene, "camera.translate", d, 1e-2, 512, range(3000, 3012))
+    ours = our_images(scene, "camera.translate", d, range(12), spp=32, sppe=32, sppse=32)
+    assert_agrees(ours, fd, f"{which} camera.translate {direction}")
