@@ -13,8 +13,9 @@ Iterations and random numbers
   `lr`, if given, is nlopt's initial step. `nlopt.srand(seed)` makes stochastic algorithms
   repeatable.
 - "adam": iteration k evaluates with seed `seed + k` (fresh noise each step, which averages
-  out over iterations), then takes an Adam step of `lr` (normalised units; default 0.02, a
-  number or {name: rate}) and projects x onto [0, 1]^n.
+  out over iterations), then takes an Adam step of `lr · lr_decay^k` (normalised units; lr
+  default 0.02, a number or {name: rate}; lr_decay default 1) and projects x onto [0, 1]^n.
+  A decay below 1 lets a noisy fit settle: the iterate's wander shrinks with the step.
 
 Result
 - `params`: nlopt: the evaluated point of lowest loss (all evaluations share a seed, so
@@ -107,13 +108,13 @@ class CheckpointError(ValueError):
 class _Run:
     """History, checkpoint file, progress bar and callback shared by both drivers."""
 
-    def __init__(self, problem: InverseProblem, method: str, seed: int, lr, max_iter: int,
+    def __init__(self, problem: InverseProblem, method: str, seed: int, lr, lr_decay: float, max_iter: int,
                  checkpoint: str | os.PathLike | None, resume: bool, progress: bool,
                  callback: Callable[[dict], bool | None] | None):
         self.problem = problem
         self.path = None if checkpoint is None else Path(checkpoint)
         self.header = {"version": CHECKPOINT_VERSION, "method": method, "seed": seed,
-                       "lr": lr, "problem": problem.signature()}
+                       "lr": lr, "lr_decay": lr_decay, "problem": problem.signature()}
         self.history: list[dict] = []
         self.callback = callback
         self.stopped = False
@@ -183,13 +184,13 @@ def solve(problem: InverseProblem, method: str = "LD_MMA", max_iter: int = 50, s
           lr: float | Mapping[str, float] | None = None, xtol_rel: float | None = None,
           ftol_rel: float | None = None, checkpoint: str | os.PathLike | None = None,
           resume: bool = False, progress: bool = True,
-          callback: Callable[[dict], bool | None] | None = None) -> Result:
+          callback: Callable[[dict], bool | None] | None = None, lr_decay: float = 1.0) -> Result:
     """Minimise the problem's loss from its start x0; see the module's documentation.
 
     method: "adam" or an nlopt algorithm name. max_iter: iterations (nlopt: evaluations).
     lr: Adam's step, or nlopt's initial step, in normalised units: a number or {name: rate}
     (names missing from the dict take 0.02). Without lr, Adam takes 0.02 and nlopt its own
-    initial step.
+    initial step. lr_decay: Adam's step at iteration k is lr · lr_decay^k, 0 < lr_decay <= 1.
     xtol_rel, ftol_rel: nlopt's relative stopping tolerances (nlopt methods only).
     checkpoint, resume: a JSON file written after every iteration, and whether to continue
     from it. callback(record) -> True stops the run.
@@ -201,11 +202,16 @@ def solve(problem: InverseProblem, method: str = "LD_MMA", max_iter: int = 50, s
         raise ValueError(f"seed must be an integer in [0, 2^31 - max_iter), got {seed!r}")
     if method == "adam" and (xtol_rel is not None or ftol_rel is not None):
         raise ValueError("xtol_rel and ftol_rel are nlopt stopping criteria; adam stops at max_iter")
+    if not (isinstance(lr_decay, (int, float, np.floating)) and 0.0 < float(lr_decay) <= 1.0):
+        raise ValueError(f"lr_decay must be a number in (0, 1], got {lr_decay!r}")
+    if method != "adam" and float(lr_decay) != 1.0:
+        raise ValueError("lr_decay is Adam's step schedule; nlopt methods take no schedule")
     rates = _rates(problem, lr, method)
-    run = _Run(problem, method, int(seed), _lr_json(lr), int(max_iter), checkpoint, resume, progress, callback)
+    run = _Run(problem, method, int(seed), _lr_json(lr), float(lr_decay), int(max_iter), checkpoint,
+               resume, progress, callback)
     try:
         if method == "adam":
-            x, reason = _adam(run, int(max_iter), int(seed), rates)
+            x, reason = _adam(run, int(max_iter), int(seed), rates, float(lr_decay))
         else:
             x, reason = _nlopt(run, method, int(max_iter), int(seed), rates, xtol_rel, ftol_rel)
     finally:
@@ -239,7 +245,7 @@ def _rates(problem: InverseProblem, lr, method: str) -> np.ndarray | None:
 
 
 # --------------------------------------------------------------------------- Adam
-def _adam(run: _Run, max_iter: int, seed: int, rates: np.ndarray) -> tuple[np.ndarray, str]:
+def _adam(run: _Run, max_iter: int, seed: int, rates: np.ndarray, lr_decay: float) -> tuple[np.ndarray, str]:
     x = run.problem.x0.copy()
     m = np.zeros_like(x)
     v = np.zeros_like(x)
@@ -259,7 +265,7 @@ def _adam(run: _Run, max_iter: int, seed: int, rates: np.ndarray) -> tuple[np.nd
         v = ADAM_BETA2 * v + (1.0 - ADAM_BETA2) * g * g
         m_hat = m / (1.0 - ADAM_BETA1 ** (k + 1))
         v_hat = v / (1.0 - ADAM_BETA2 ** (k + 1))
-        x = np.clip(x - rates * m_hat / (np.sqrt(v_hat) + ADAM_EPS), 0.0, 1.0)
+        x = np.clip(x - rates * lr_decay ** k * m_hat / (np.sqrt(v_hat) + ADAM_EPS), 0.0, 1.0)
         run.save(adam={"iteration": k + 1, "x": x.tolist(), "m": m.tolist(), "v": v.tolist()})
         if run.stopped:
             return x, f"stopped by callback at iteration {k}"

@@ -263,6 +263,26 @@ def test_adam_first_step_and_per_parameter_rate(fake):
     np.testing.assert_allclose(r.x, p.x0 - np.r_[[0.02] * 3, [0.1] * 3] * np.sign(g), atol=1e-6)
 
 
+def test_adam_step_decays_geometrically(fake):
+    """lr_decay: step k is lr · lr_decay^k. The fake problem is exact, so two steps can be
+    replayed by hand: the first is -lr·sign(g0), the second -lr·decay·m̂/√v̂."""
+    p = fake_problem(fake)
+    _, g0 = p.evaluate(p.x0, 0)
+    r1 = optim.solve(fake_problem(fake), method="adam", max_iter=1, lr=0.02, lr_decay=0.5, progress=False)
+    np.testing.assert_allclose(r1.x, p.x0 - 0.02 * np.sign(g0), atol=1e-6)
+    _, g1 = fake_problem(fake).evaluate(r1.x, 1)
+    b1, b2 = 0.9, 0.999
+    m = (1 - b1) * (b1 * g0 + g1) / (1 - b1 ** 2)
+    v = (1 - b2) * (b2 * g0 ** 2 + g1 ** 2) / (1 - b2 ** 2)
+    r2 = optim.solve(fake_problem(fake), method="adam", max_iter=2, lr=0.02, lr_decay=0.5, progress=False)
+    np.testing.assert_allclose(r2.x, r1.x - 0.02 * 0.5 * m / (np.sqrt(v) + 1e-8), atol=1e-6)
+    for bad in (0.0, 1.5, -0.1, "0.9"):
+        with pytest.raises(ValueError, match="lr_decay must be a number in"):
+            optim.solve(p, method="adam", max_iter=2, lr_decay=bad, progress=False)
+    with pytest.raises(ValueError, match="nlopt methods take no schedule"):
+        optim.solve(p, method="LD_MMA", max_iter=2, lr_decay=0.9, progress=False)
+
+
 def test_bounds_are_respected(fake):
     """The truth σt = 2 lies above the upper bound 1.5: both drivers stop at the bound."""
     for method in ("LD_MMA", "adam"):
@@ -320,6 +340,9 @@ def test_checkpoint_resume_exact_on_fake(fake, tmp_path):
         assert not (tmp_path / f"{method}.json.tmp").exists()
     with pytest.raises(optim.CheckpointError, match="its 'seed' differs"):
         optim.solve(fake_problem(fake), method="adam", max_iter=8, seed=1, checkpoint=tmp_path / "adam.json",
+                    resume=True, progress=False)
+    with pytest.raises(optim.CheckpointError, match="its 'lr_decay' differs"):
+        optim.solve(fake_problem(fake), method="adam", max_iter=8, lr_decay=0.9, checkpoint=tmp_path / "adam.json",
                     resume=True, progress=False)
     with pytest.raises(optim.CheckpointError, match="its 'problem' differs"):
         optim.solve(fake_problem(fake, truth=(3.0, 0.7)), method="adam", max_iter=8,

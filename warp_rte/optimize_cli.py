@@ -12,6 +12,7 @@
     sppe = 8                           # boundary terms: camera edge samples per pixel
     sppse = 8                          #   and edge-sampling paths per pixel (default: spp)
     lr = 0.02                          # Adam's rate / nlopt's initial step, normalised units
+    lr_decay = 0.97                    # Adam: the step at iteration k is lr * lr_decay^k (default 1)
     xtol_rel = 1e-4                    # nlopt stopping tolerances (optional)
     ftol_rel = 1e-6
     final_spp = 64                     # the final render's spp (default: the sensor's)
@@ -61,7 +62,7 @@ from warp_rte.optim.problem import LOSSES, REPARAMS, SEED_LIMIT, check_target, m
 from warp_rte.optim.solve import check_method
 
 _TOP_KEYS = {"scene", "output", "method", "iterations", "seed", "spp", "loss", "pyramid_levels",
-             "boundary", "sppe", "sppse", "lr", "xtol_rel", "ftol_rel", "final_spp", "defaults", "targets", "params"}
+             "boundary", "sppe", "sppse", "lr", "lr_decay", "xtol_rel", "ftol_rel", "final_spp", "defaults", "targets", "params"}
 _TARGET_KEYS = {"file", "render_at", "spp", "seed"}
 _PARAM_KEYS = {"bounds", "start", "reparam", "lr", "truth"}
 _MISSING = object()
@@ -270,6 +271,7 @@ def _run_file(path: Path, resume: bool, threads: int | None,
     sppe = _positive_int(top, "sppe", None)
     sppse = _positive_int(top, "sppse", None)
     lr = top.get("lr", (int, float), None)
+    lr_decay = top.get("lr_decay", (int, float), 1.0)
     tolerances = {k: top.get(k, (int, float), None) for k in ("xtol_rel", "ftol_rel")}
     output = path.parent / top.get("output", (str,))
 
@@ -289,7 +291,7 @@ def _run_file(path: Path, resume: bool, threads: int | None,
         lr = {name: rates.get(name, lr) for name in bounds if name in rates or lr is not None}
     output.mkdir(parents=True, exist_ok=True)
     try:
-        result = optim.solve(problem, method=method, max_iter=iterations, seed=seed, lr=lr,
+        result = optim.solve(problem, method=method, max_iter=iterations, seed=seed, lr=lr, lr_decay=lr_decay,
                              checkpoint=output / "checkpoint.json", resume=resume, progress=progress,
                              **{k: v for k, v in tolerances.items() if v is not None})
     except ValueError as e:       # e.g. boundary = true for a point light's pose
