@@ -12,7 +12,7 @@ Each `step()` is one iteration of the optimiser: it continues the run from its c
     python examples/inverse_fog.py --headless                 # Adam, 60 iterations
     python examples/inverse_fog.py --headless --method LD_MMA --iterations 30
 
-Writes loss.png, params.png, target.png and recovered.png into --out, and prints the
+Writes loss.png, params.png, target.png, start.png and recovered.png into --out, and prints the
 recovered values against the truth. Without --headless it also shows them in a window.
 
 Measured on 2 CPU cores: Adam, 60 iterations, about 0.08 s each: σt 1.96, albedo 0.81.
@@ -21,16 +21,12 @@ numbers fix one noise sample for the whole run, so its error shrinks only with -
 """
 from __future__ import annotations
 
-import argparse
-import time
-from pathlib import Path
-
 import numpy as np
 
 import warp_rte as wr
-from warp_rte import optim
-from warp_rte.image_io import to_srgb8
+import fit
 
+BOUNDARY = False   # warp_rte.gradient's boundary flag for this fit
 TRUTH = {"fog.sigma_t": 2.0, "fog.albedo": 0.8}
 START = {"fog.sigma_t": 1.0, "fog.albedo": 0.5}
 BOUNDS = {"fog.sigma_t": (0.1, 10.0), "fog.albedo": (0.05, 0.95)}
@@ -56,94 +52,23 @@ def s1_scene(res: int) -> wr.Scene:
     })
 
 
-class Example:
-    """The fit as a loop of `step()`s; `render()` writes the current state's pictures."""
+def report(params: dict) -> dict[str, str]:
+    out = {}
+    for name, true in TRUTH.items():
+        got = np.asarray(params[name])
+        out[name] = (f"recovered {np.round(got, 3).tolist()}  true {true}  "
+                     f"relative error {np.max(np.abs(got - true)) / true:.1%}")
+    return out
 
-    def __init__(self, out: Path, res: int = 32, spp: int = 16, target_spp: int = 1024,
-                 method: str = "adam", lr: float = 0.03, seed: int = 0):
-        self.out = out
-        self.method = method
-        self.lr = lr if method == "adam" else None
-        self.seed = seed
-        self.out.mkdir(parents=True, exist_ok=True)
-        self.checkpoint = out / "checkpoint.json"
-        self.checkpoint.unlink(missing_ok=True)          # a fresh run each time the script starts
 
-        self.scene = s1_scene(res)
-        self.target = wr.render(self.scene, spp=target_spp, seed=12345)
-        for name, value in START.items():
-            self.scene.params[name] = value
-        self.problem = optim.InverseProblem(self.scene, {"camera": self.target}, BOUNDS,
-                                            reparam={"fog.sigma_t": "log"}, loss="l2", spp=spp)
-        self.result: optim.Result | None = None
-        self.iteration = 0
-
-    def step(self) -> bool:
-        """One more iteration; False once the optimiser has stopped on its own."""
-        self.iteration += 1
-        self.result = optim.solve(self.problem, method=self.method, max_iter=self.iteration,
-                                  seed=self.seed, lr=self.lr, checkpoint=self.checkpoint,
-                                  resume=True, progress=False)
-        return len(self.result.history) == self.iteration
-
-    def render(self) -> np.ndarray:
-        """Render the recovered scene; write it, the target and the plots as PNGs."""
-        image = wr.render(self.scene, spp=64, seed=1)
-        wr.write_image(self.out / "recovered.png", image)
-        wr.write_image(self.out / "target.png", self.target)
-        optim.plot_loss(self.result.history, self.out / "loss.png", title=f"inverse fog: {self.method}")
-        optim.plot_params(self.result.history, self.out / "params.png", truth=TRUTH)
-        return image
+def describe(params: dict) -> str:
+    return f"sigma_t {np.mean(params['fog.sigma_t']):.3f}  albedo {np.mean(params['fog.albedo']):.3f}"
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--headless", action="store_true", help="write PNGs only, open no window")
-    parser.add_argument("--method", default="adam", help='"adam" or an nlopt algorithm, e.g. LD_MMA')
-    parser.add_argument("--iterations", type=int, default=60)
-    parser.add_argument("--res", type=int, default=32)
-    parser.add_argument("--spp", type=int, default=16)
-    parser.add_argument("--lr", type=float, default=0.03, help="Adam's step in normalised units")
-    parser.add_argument("--seed", type=int, default=0, help="the optimiser's seed")
-    parser.add_argument("--out", type=Path, default=Path("inverse_fog_output"))
-    args = parser.parse_args()
-
-    example = Example(args.out, res=args.res, spp=args.spp, method=args.method, lr=args.lr,
-                      seed=args.seed)
-    t0 = time.perf_counter()
-    for _ in range(args.iterations):
-        if not example.step():
-            break
-        rec = example.result.history[-1]
-        if rec["iteration"] % 10 == 0:
-            print(f"iteration {rec['iteration']:3d}  loss {rec['loss']:.4e}  "
-                  f"sigma_t {np.mean(rec['params']['fog.sigma_t']):.3f}  "
-                  f"albedo {np.mean(rec['params']['fog.albedo']):.3f}")
-    seconds = time.perf_counter() - t0
-    image = example.render()
-
-    r = example.result
-    per_iteration = np.mean([h["seconds"] for h in r.history])
-    print(f"{args.method}: {len(r.history)} iterations ({r.stop_reason}), {per_iteration:.3f} s per "
-          f"evaluation, {seconds:.1f} s in all")
-    for name, true in TRUTH.items():
-        got = np.asarray(r.params[name])
-        print(f"  {name:12s} recovered {np.round(got, 3).tolist()}  true {true}  "
-              f"relative error {np.max(np.abs(got - true)) / true:.1%}")
-    print(f"wrote {args.out}/loss.png, params.png, target.png, recovered.png")
-
-    if not args.headless:
-        import matplotlib.pyplot as plt
-        from matplotlib.image import imread
-        fig, axes = plt.subplots(1, 4, figsize=(16, 4))
-        shown = [("target", to_srgb8(example.target)), ("recovered", to_srgb8(image)),
-                 ("loss", imread(args.out / "loss.png")), ("parameters", imread(args.out / "params.png"))]
-        for ax, (title, picture) in zip(axes, shown):
-            ax.imshow(picture)
-            ax.set_title(title)
-            ax.axis("off")
-        plt.show()
-
+    fit.run_from_command_line(__doc__, "inverse fog", s1_scene, TRUTH, START, BOUNDS, describe, report,
+                              iterations=60, res=32, spp=16, lr=0.03, out="out/inverse_fog",
+                              preview_spp=64, reparam={"fog.sigma_t": "log"}, boundary=BOUNDARY)
 
 if __name__ == "__main__":
     main()

@@ -17,9 +17,8 @@ the truth with 1024 spp; the fit renders at --spp per evaluation.
 boundary=False is exact here, not an approximation: the grid's density is zero on its border
 and the grid moves inside a fixed null box, so no surface and no density discontinuity moves
 with scale or rotate, and the boundary terms (B) and (C) vanish. warp_rte.gradient does not
-count a medium's pose as geometric, so boundary=True is accepted too and today gives the same
-numbers (checked); the example passes False to state that term (A) is the whole derivative,
-so that it will not pay for edge sampling once the boundary terms land.
+count a medium's pose as geometric, so boundary=True is accepted too and gives the same
+numbers; the example passes False to state that term (A) is the whole derivative.
 
 Each `step()` is one Adam iteration with a fresh seed (seed + k): the gradient's noise then
 averages out over iterations. It continues the run from its checkpoint
@@ -43,15 +42,12 @@ iterations the scale is 5.90 (0.94 %), at 60 about 6.21 (1.9 %).
 """
 from __future__ import annotations
 
-import argparse
-import time
 from pathlib import Path
 
 import numpy as np
 
 import warp_rte as wr
-from warp_rte import optim
-from warp_rte.image_io import to_srgb8
+import fit
 from warp_rte.volgrid import write_vol
 
 SCENE = Path(__file__).parent / "scenes" / "nlos_smoke.xml"
@@ -59,6 +55,7 @@ GRID = SCENE.with_name("nlos_smoke.vol")
 GRID_RES = 24
 FIX = 1e-6                                 # half-width of the bounds that fix a component at 0
 
+BOUNDARY = False   # warp_rte.gradient's boundary flag for this fit
 TRUTH = {"smoke.scale": 6.0, "smoke.rotate": np.array([0.0, np.deg2rad(10.0), 0.0])}
 START = {"smoke.scale": 3.0, "smoke.rotate": np.array([0.0, np.deg2rad(-10.0), 0.0])}
 BOUNDS = {"smoke.scale": (1.0, 12.0),
@@ -91,10 +88,7 @@ def write_grid(path: Path = GRID) -> None:
 
 def load_scene(res: int = 64) -> wr.Scene:
     """The NLOS scene at res x res pixels, with its optimised parameters at the truth."""
-    scene = wr.load_file(str(SCENE), res=str(res))
-    for name, value in TRUTH.items():
-        scene.params[name] = value
-    return scene
+    return fit.load_scene_at(SCENE, res, TRUTH)
 
 
 def hidden_from_camera(scene: wr.Scene, box: str = "smoke_box") -> bool:
@@ -127,104 +121,31 @@ def errors(params: dict) -> dict[str, str]:
                             f"{abs(a - at) / (ahi - alo):.2%} of the range"}
 
 
-class Example:
-    """The fit as a loop of `step()`s; `render()` writes the current state's pictures."""
+def nlos_scene(res: int) -> wr.Scene:
+    """load_scene, refusing a scene whose smoke the camera can see."""
+    scene = load_scene(res)
+    if not hidden_from_camera(scene):
+        raise RuntimeError("the smoke's box is in the camera's view; this is not an NLOS scene")
+    return scene
 
-    def __init__(self, out: Path, res: int = 64, spp: int = 16, target_spp: int = 1024,
-                 method: str = "adam", lr: float = 0.02, seed: int = 0):
-        self.out = out
-        self.method = method
-        self.lr = lr if method == "adam" else None
-        self.seed = seed
-        self.out.mkdir(parents=True, exist_ok=True)
-        self.checkpoint = out / "checkpoint.json"
-        self.checkpoint.unlink(missing_ok=True)          # a fresh run each time the script starts
 
-        self.scene = load_scene(res)
-        if not hidden_from_camera(self.scene):
-            raise RuntimeError("the smoke's box is in the camera's view; this is not an NLOS scene")
-        self.target = wr.render(self.scene, spp=target_spp, seed=12345)
-        for name, value in START.items():
-            self.scene.params[name] = value
-        self.start = wr.render(self.scene, spp=256, seed=1)
-        self.problem = optim.InverseProblem(self.scene, {"camera": self.target}, BOUNDS, loss="l2",
-                                            spp=spp, boundary=False)
-        self.result: optim.Result | None = None
-        self.iteration = 0
-
-    def step(self) -> bool:
-        """One more iteration; False once the optimiser has stopped on its own."""
-        self.iteration += 1
-        self.result = optim.solve(self.problem, method=self.method, max_iter=self.iteration,
-                                  seed=self.seed, lr=self.lr, checkpoint=self.checkpoint,
-                                  resume=True, progress=False)
-        return len(self.result.history) == self.iteration
-
-    def render(self) -> np.ndarray:
-        """Render the recovered scene; write it, the target, the start and the plots as PNGs."""
-        image = wr.render(self.scene, spp=256, seed=1)
-        wr.write_image(self.out / "recovered.png", image)
-        wr.write_image(self.out / "target.png", self.target)
-        wr.write_image(self.out / "start.png", self.start)
-        optim.plot_loss(self.result.history, self.out / "loss.png", title=f"inverse NLOS: {self.method}")
-        optim.plot_params(self.result.history, self.out / "params.png", truth=TRUTH)
-        return image
+def describe(params: dict) -> str:
+    return f"scale {params['smoke.scale']:.3f}  angle {np.rad2deg(params['smoke.rotate'][ANGLE]):.2f} deg"
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--headless", action="store_true", help="write PNGs only, open no window")
-    parser.add_argument("--method", default="adam", help='"adam" or an nlopt algorithm, e.g. LD_MMA')
-    parser.add_argument("--iterations", type=int, default=100)
-    parser.add_argument("--res", type=int, default=64)
-    parser.add_argument("--spp", type=int, default=16)
-    parser.add_argument("--lr", type=float, default=0.02, help="Adam's step in normalised units")
-    parser.add_argument("--seed", type=int, default=0, help="the optimiser's seed")
-    parser.add_argument("--out", type=Path, default=Path("out/inverse_nlos"))
-    parser.add_argument("--write-grid", action="store_true",
-                        help=f"write the density grid to {GRID} and exit")
-    args = parser.parse_args()
-    if args.write_grid:
-        write_grid()
-        print(f"wrote {GRID}")
-        return
+    def grid_flag(parser):
+        parser.add_argument("--write-grid", action="store_true", help=f"write the density grid to {GRID} and exit")
 
-    example = Example(args.out, res=args.res, spp=args.spp, method=args.method, lr=args.lr,
-                      seed=args.seed)
-    t0 = time.perf_counter()
-    for _ in range(args.iterations):
-        if not example.step():
-            break
-        rec = example.result.history[-1]
-        if rec["iteration"] % 10 == 0:
-            print(f"iteration {rec['iteration']:3d}  loss {rec['loss']:.4e}  "
-                  f"scale {rec['params']['smoke.scale']:.3f}  "
-                  f"angle {np.rad2deg(rec['params']['smoke.rotate'][ANGLE]):.2f} deg")
-    seconds = time.perf_counter() - t0
-    image = example.render()
+    def write_grid_only(args) -> bool:
+        if args.write_grid:
+            write_grid()
+            print(f"wrote {GRID}")
+        return args.write_grid
 
-    r = example.result
-    wall = np.mean([h["seconds"] for h in r.history])
-    core = np.mean([h["core_seconds"] for h in r.history])
-    print(f"{args.method}: {len(r.history)} iterations ({r.stop_reason}), {wall:.2f} s and "
-          f"{core:.2f} core-s per iteration, {seconds:.1f} s in all")
-    for name, line in errors(r.params).items():
-        print(f"  {name:13s} {line}")
-    print(f"wrote {args.out}/loss.png, params.png, target.png, start.png, recovered.png")
-
-    if not args.headless:
-        import matplotlib.pyplot as plt
-        from matplotlib.image import imread
-        fig, axes = plt.subplots(1, 5, figsize=(20, 4))
-        shown = [("start", to_srgb8(example.start)), ("target", to_srgb8(example.target)),
-                 ("recovered", to_srgb8(image)), ("loss", imread(args.out / "loss.png")),
-                 ("parameters", imread(args.out / "params.png"))]
-        for ax, (title, picture) in zip(axes, shown):
-            ax.imshow(picture)
-            ax.set_title(title)
-            ax.axis("off")
-        plt.show()
-
+    fit.run_from_command_line(__doc__, "inverse NLOS", nlos_scene, TRUTH, START, BOUNDS, describe, errors,
+                              iterations=100, res=64, spp=16, lr=0.02, out="out/inverse_nlos",
+                              boundary=BOUNDARY, extra=grid_flag, before=write_grid_only)
 
 if __name__ == "__main__":
     main()

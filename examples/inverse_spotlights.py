@@ -17,8 +17,9 @@ cutoff 35, beam 18. Start: both pointing straight down, grey (15, 15, 15), cutof
 
 boundary=False is exact here: nothing occludes the lights, so turning a spot or changing its
 colour or falloff moves no shadow or silhouette (the spot profile is continuous in angle), and
-the boundary terms (B) and (C) vanish. The flag is needed all the same: warp_rte.gradient
-treats an emitter's `rotate` as geometric and refuses boundary=True for it.
+the boundary terms (B) and (C) vanish. The flag is needed all the same: the boundary terms
+do not cover the hard shadows of point and spot lights, so warp_rte.gradient refuses
+boundary=True for their poses.
 
 Each `step()` is one Adam iteration with a fresh seed (seed + k); it continues the run from
 its checkpoint (`optim.solve(..., resume=True)`), so the loop below is the same run as one long
@@ -41,21 +42,19 @@ range); 0.58 to 0.61 core-seconds per iteration.
 """
 from __future__ import annotations
 
-import argparse
-import time
 from pathlib import Path
 
 import numpy as np
 
 import warp_rte as wr
-from warp_rte import optim
-from warp_rte.image_io import to_srgb8
+import fit
 from warp_rte.transforms import rodrigues
 
 SCENE = Path(__file__).parent / "scenes" / "spotlights.xml"
 SPOTS = ("spot1", "spot2")
 FIX = 1e-6                                 # half-width of the bounds that fix a component at 0
 
+BOUNDARY = False   # warp_rte.gradient's boundary flag for this fit
 TRUTH = {
     "spot1.rotate": np.array([0.12, -0.15, 0.0]), "spot1.intensity": np.array([30.0, 18.0, 6.0]),
     "spot1.cutoff_angle": 30.0, "spot1.beam_width": 14.0,
@@ -74,10 +73,7 @@ for _s in SPOTS:
 
 def load_scene(res: int = 128) -> wr.Scene:
     """The two-spot scene at res x res pixels, with its optimised parameters at the truth."""
-    scene = wr.load_file(str(SCENE), res=str(res))
-    for name, value in TRUTH.items():
-        scene.params[name] = value
-    return scene
+    return fit.load_scene_at(SCENE, res, TRUTH)
 
 
 def beam_axis(scene: wr.Scene, spot: str, rotate) -> np.ndarray:
@@ -110,105 +106,30 @@ def errors(scene: wr.Scene, params: dict, truth: dict = TRUTH,
     return out
 
 
-class Example:
-    """The fit as a loop of `step()`s; `render()` writes the current state's pictures."""
-
-    def __init__(self, out: Path, res: int = 128, spp: int = 4, target_spp: int = 1024,
-                 method: str = "adam", lr: float = 0.02, seed: int = 0):
-        self.out = out
-        self.method = method
-        self.lr = lr if method == "adam" else None
-        self.seed = seed
-        self.out.mkdir(parents=True, exist_ok=True)
-        self.checkpoint = out / "checkpoint.json"
-        self.checkpoint.unlink(missing_ok=True)          # a fresh run each time the script starts
-
-        self.scene = load_scene(res)
-        self.target = wr.render(self.scene, spp=target_spp, seed=12345)
-        for name, value in START.items():
-            self.scene.params[name] = value
-        self.start = wr.render(self.scene, spp=256, seed=1)
-        self.problem = optim.InverseProblem(self.scene, {"camera": self.target}, BOUNDS, loss="l2",
-                                            spp=spp, boundary=False)
-        self.result: optim.Result | None = None
-        self.iteration = 0
-
-    def step(self) -> bool:
-        """One more iteration; False once the optimiser has stopped on its own."""
-        self.iteration += 1
-        self.result = optim.solve(self.problem, method=self.method, max_iter=self.iteration,
-                                  seed=self.seed, lr=self.lr, checkpoint=self.checkpoint,
-                                  resume=True, progress=False)
-        return len(self.result.history) == self.iteration
-
-    def render(self) -> np.ndarray:
-        """Render the recovered scene; write it, the target, the start and the plots as PNGs."""
-        image = wr.render(self.scene, spp=256, seed=1)
-        wr.write_image(self.out / "recovered.png", image)
-        wr.write_image(self.out / "target.png", self.target)
-        wr.write_image(self.out / "start.png", self.start)
-        optim.plot_loss(self.result.history, self.out / "loss.png", title=f"inverse spotlights: {self.method}")
-        optim.plot_params(self.result.history, self.out / "params.png", truth=TRUTH)
-        return image
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--headless", action="store_true", help="write PNGs only, open no window")
-    parser.add_argument("--method", default="adam", help='"adam" or an nlopt algorithm, e.g. LD_MMA')
-    parser.add_argument("--iterations", type=int, default=110)
-    parser.add_argument("--res", type=int, default=128)
-    parser.add_argument("--spp", type=int, default=4)
-    parser.add_argument("--lr", type=float, default=0.02, help="Adam's step in normalised units")
-    parser.add_argument("--seed", type=int, default=0, help="the optimiser's seed")
-    parser.add_argument("--out", type=Path, default=Path("out/inverse_spotlights"))
-    args = parser.parse_args()
-
-    example = Example(args.out, res=args.res, spp=args.spp, method=args.method, lr=args.lr,
-                      seed=args.seed)
-    t0 = time.perf_counter()
-    for _ in range(args.iterations):
-        if not example.step():
-            break
-        rec = example.result.history[-1]
-        if rec["iteration"] % 10 == 0:
-            p = rec["params"]
-            print(f"iteration {rec['iteration']:3d}  loss {rec['loss']:.4e}  "
-                  + "  ".join(f"{s}: tilt {np.round(np.rad2deg(p[f'{s}.rotate'][:2]), 1).tolist()} deg, "
-                              f"cutoff {p[f'{s}.cutoff_angle']:.1f}" for s in SPOTS))
-    seconds = time.perf_counter() - t0
-    image = example.render()
-
-    r = example.result
-    wall = np.mean([h["seconds"] for h in r.history])
-    core = np.mean([h["core_seconds"] for h in r.history])
-    print(f"{args.method}: {len(r.history)} iterations ({r.stop_reason}), {wall:.2f} s and "
-          f"{core:.2f} core-s per iteration, {seconds:.1f} s in all")
-    for name, (pct, angle) in errors(example.scene, r.params).items():
-        got = np.asarray(r.params[name])
+def report(params: dict) -> dict[str, str]:
+    out = {}
+    scene = load_scene(8)
+    for name, (pct, angle) in errors(scene, params).items():
+        got = np.asarray(params[name])
         shown = np.rad2deg(got[:2]) if name.endswith(".rotate") else got
         true = np.rad2deg(TRUTH[name][:2]) if name.endswith(".rotate") else TRUTH[name]
         unit = " (tilt, deg)" if name.endswith(".rotate") else ""
-        line = (f"  {name:18s} {np.round(shown, 2).tolist()}  true {np.round(true, 2).tolist()}{unit}  "
-                f"error {pct:.2f} % of the range")
+        line = f"{np.round(shown, 2).tolist()}  true {np.round(true, 2).tolist()}{unit}  error {pct:.2f} % of the range"
         if angle is not None:
             line += f", {angle:.2f} deg" + (" between the beam axes" if name.endswith(".rotate") else "")
-        print(line)
-    print(f"wrote {args.out}/loss.png, params.png, target.png, start.png, recovered.png")
+        out[name] = line
+    return out
 
-    if not args.headless:
-        import matplotlib.pyplot as plt
-        from matplotlib.image import imread
-        fig, axes = plt.subplots(1, 5, figsize=(20, 4))
-        shown = [("start", to_srgb8(example.start)), ("target", to_srgb8(example.target)),
-                 ("recovered", to_srgb8(image)), ("loss", imread(args.out / "loss.png")),
-                 ("parameters", imread(args.out / "params.png"))]
-        for ax, (title, picture) in zip(axes, shown):
-            ax.imshow(picture)
-            ax.set_title(title)
-            ax.axis("off")
-        plt.show()
 
+def describe(params: dict) -> str:
+    return "  ".join(f"{s}: tilt {np.round(np.rad2deg(params[f'{s}.rotate'][:2]), 1).tolist()} deg, "
+                     f"cutoff {params[f'{s}.cutoff_angle']:.1f}" for s in SPOTS)
+
+
+def main() -> None:
+    fit.run_from_command_line(__doc__, "inverse spotlights", load_scene, TRUTH, START, BOUNDS, describe,
+                              report, iterations=110, res=128, spp=4, lr=0.02, out="out/inverse_spotlights",
+                              boundary=BOUNDARY)
 
 if __name__ == "__main__":
     main()

@@ -35,7 +35,9 @@ PROBLEMS = EXAMPLES / "problems"
 
 
 def _example(name: str):
-    """Import examples/<name>.py as a module."""
+    """Import examples/<name>.py as a module (with examples/ on the path, for its `fit`)."""
+    if str(EXAMPLES) not in sys.path:
+        sys.path.insert(0, str(EXAMPLES))
     if name in sys.modules:
         return sys.modules[name]
     spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
@@ -47,6 +49,8 @@ def _example(name: str):
 
 nlos = _example("inverse_nlos")
 spotlights = _example("inverse_spotlights")
+camera = _example("inverse_camera")
+glass_box = _example("inverse_glass_box")
 
 
 def _assert_within_bounds(result: optim.Result, bounds: dict) -> None:
@@ -133,15 +137,69 @@ def test_spotlights_recover_direction_and_cutoff():
     assert np.all(np.abs(r.params["spot1.rotate"][2]) <= spotlights.FIX)
 
 
+# --------------------------------------------------------------------------- glass box (boundary terms)
+GLASS_RES, GLASS_SPP, GLASS_ITERATIONS, GLASS_LR, GLASS_DECAY = 32, 8, 30, 0.04, 1.0
+FIX = 1e-6
+# the cube's x offset is free (0 -> 0.10); y and z are held at the truth by their bounds
+GLASS_BOUNDS = {"object.translate": (np.array([-0.3, -0.08 - FIX, 0.06 - FIX]), np.array([0.3, -0.08 + FIX, 0.06 + FIX]))}
+
+
+def reduced_glass_box(seed: int = 0) -> optim.Result:
+    """The inner cube's sideways position behind rough glass, from both views at 32x32, 8 spp,
+    30 iterations: x offset 0 -> 0.10; roughness and the other offsets at the truth."""
+    scene = glass_box.load_scene(GLASS_RES)
+    targets = {s.id: wr.render(scene, spp=512, seed=12345, sensor=s.id) for s in scene.sensors}
+    scene.params["object.translate"] = np.array([0.0, -0.08, 0.06])
+    problem = optim.InverseProblem(scene, targets, GLASS_BOUNDS, spp=GLASS_SPP, boundary=True)
+    return optim.solve(problem, method="adam", max_iter=GLASS_ITERATIONS, lr=GLASS_LR,
+                       lr_decay=GLASS_DECAY, seed=seed, progress=False)
+
+
+def test_glass_box_recovers_the_inner_object():
+    r = reduced_glass_box(seed=0)
+    _assert_within_bounds(r, GLASS_BOUNDS)
+    x = r.params["object.translate"][0]
+    # measured over optimiser seeds 0-3: x = 0.067, 0.128, 0.048, 0.063 (the start is 0.10
+    # off; at 32x32 the cube spans 5 pixels and the edge terms through rough glass are noisy;
+    # the full example, 64x64 and 16 spp, gets within 1.6 % of the range)
+    assert abs(x - 0.10) < 0.06, r.params
+
+
+# --------------------------------------------------------------------------- camera pose (boundary terms)
+CAM_RES, CAM_SPP, CAM_ITERATIONS, CAM_LR = 32, 4, 40, 0.03
+
+
+def reduced_camera(seed: int = 0) -> optim.Result:
+    """The camera's translation at 32x32, 4 spp, 40 iterations: (0, 0, 0) -> (0.12, -0.15,
+    0.08); its rotation at the truth."""
+    scene = camera.load_scene(CAM_RES)
+    target = wr.render(scene, spp=512, seed=12345)
+    scene.params["camera.translate"] = np.zeros(3)
+    bounds = {"camera.translate": camera.BOUNDS["camera.translate"]}
+    problem = optim.InverseProblem(scene, {"camera": target}, bounds, spp=CAM_SPP, boundary=True)
+    return optim.solve(problem, method="adam", max_iter=CAM_ITERATIONS, lr=CAM_LR, seed=seed,
+                       progress=False)
+
+
+def test_camera_translation_is_recovered():
+    r = reduced_camera(seed=0)
+    _assert_within_bounds(r, {"camera.translate": camera.BOUNDS["camera.translate"]})
+    err = np.abs(r.params["camera.translate"] - camera.TRUTH["camera.translate"])
+    # measured over optimiser seeds 0-3: largest component error 0.023, 0.015, 0.019, 0.036
+    # (the start is 0.15 off in y)
+    assert err.max() < 0.06, r.params
+
+
 # --------------------------------------------------------------------------- problem files
 def _toml_values(v):
     return np.asarray(v, dtype=np.float64)
 
 
-@pytest.mark.parametrize("file, example", [("nlos.toml", nlos), ("spotlights.toml", spotlights)])
+@pytest.mark.parametrize("file, example", [("nlos.toml", nlos), ("spotlights.toml", spotlights),
+                                           ("camera.toml", camera)])
 def test_problem_file_states_the_example(file, example):
     data = tomllib.loads((PROBLEMS / file).read_text())
-    assert data["boundary"] is False
+    assert data["boundary"] is example.BOUNDARY
     assert set(data["params"]) == set(example.BOUNDS)
     for name, p in data["params"].items():
         lo, hi = example.BOUNDS[name]
@@ -154,7 +212,7 @@ def test_problem_file_states_the_example(file, example):
         np.testing.assert_allclose(_toml_values(value), example.TRUTH[name])
 
 
-@pytest.mark.parametrize("file", ["nlos.toml", "spotlights.toml"])
+@pytest.mark.parametrize("file", ["nlos.toml", "spotlights.toml", "camera.toml"])
 def test_problem_file_runs(file, tmp_path):
     """The problem file, shrunk to 16x16 and 2 iterations, runs and writes its outputs."""
     text = (PROBLEMS / file).read_text()
