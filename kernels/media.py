@@ -156,7 +156,8 @@ def boundary_log_weight(geo: Geometry, face: int, o: wp.vec3, d: wp.vec3, t_d: f
 def walk_loop(geo: Geometry, media: Media, media_d: Media,
          o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
          rng: wp.uint32):
-    """The dynamic loop of `walk`: its outputs, then the first MAX_LIVE_CROSSINGS crossings
+    """The dynamic loop of `walk` (t_max detached: walk differentiates the end): its
+    outputs, then the first MAX_LIVE_CROSSINGS crossings
     (face or -1, detached distance, jump of σt) for walk to differentiate. A separate
     function because Warp's adjoint of code *after* a dynamic loop, in the same function,
     sees the loop's variables at their initial values (measured); returned from a call,
@@ -300,7 +301,7 @@ def walk(geo: Geometry, media: Media, media_d: Media,
     """
     (outcome, face_out, t_out, medium, logw, rng, c_face0, c_face1, c_face2, c_face3,
      c_t0, c_t1, c_t2, c_t3, c_jump0, c_jump1, c_jump2, c_jump3) = walk_loop(
-        geo, media, media_d, o, d, medium, start_face, t_max, sampled, rng)
+        geo, media, media_d, o, d, medium, start_face, detach_f(t_max), sampled, rng)
     o_d = detach_v(o)
     d_d = detach_v(d)
     # ---------------- motion of the segment ends (see the module docstring), outside the loop

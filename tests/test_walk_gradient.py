@@ -63,3 +63,40 @@ def test_transmittance_gradient_through_a_null_box_is_the_closed_form():
     assert np.abs(o.grad.numpy()[0]).max() > 0.1                    # the check has teeth
     np.testing.assert_allclose(ds.geometry.vertices.grad.numpy().sum(axis=0), -o.grad.numpy().sum(axis=0),
                                atol=1e-4)
+
+
+@wp.kernel
+def transmittance_to_point_kernel(geo: Geometry, media: Media, o: wp.array(dtype=wp.vec3),
+                                  p: wp.array(dtype=wp.vec3), out: wp.array(dtype=float)):
+    i = wp.tid()
+    rng = wp.rand_init(1, i)
+    v = p[i] - o[i]
+    dist = wp.length(v)
+    T, rng = transmittance(geo, media, media, o[i], v / dist, dist, 0, -1, rng)
+    out[i] = T[0]
+
+
+def test_transmittance_gradient_to_a_point_inside_a_medium():
+    """T = exp(-σ |p - o|) between two points inside fog (a light sample's shadow ray): the
+    live distance is the segment's end, differentiated once (it was counted twice, in the
+    loop and after it: 2x the closed form)."""
+    scene = wr.load_dict({"type": "scene",
+                          "camera": {"type": "perspective", "film": {"type": "hdrfilm", "width": 4, "height": 4}},
+                          "box": {"type": "cube", "to_world": {"scale": 3.0}, "bsdf": {"type": "null"},
+                                  "interior": {"type": "homogeneous", "id": "fog", "sigma_t": SIGMA,
+                                               "albedo": 0.0}}})
+    ds = DeviceScene(scene)
+    o_np, p_np = np.array([0.1, 0.2, -0.5]), np.array([0.5, 0.3, 0.4])
+    o = wp.array(o_np[None].astype(np.float32), dtype=wp.vec3, requires_grad=True)
+    p = wp.array(p_np[None].astype(np.float32), dtype=wp.vec3, requires_grad=True)
+    out = wp.zeros(1, dtype=float, requires_grad=True)
+    tape = wp.Tape()
+    with tape:
+        wp.launch(transmittance_to_point_kernel, dim=1, inputs=[ds.geometry, ds.media, o, p], outputs=[out])
+    tape.backward(grads={out: wp.array(np.ones(1, np.float32), dtype=float)})
+    r = np.linalg.norm(p_np - o_np)
+    T = np.exp(-SIGMA * r)
+    # the shadow ray stops 1e-5 of the distance short of p (kernels/volpath.py transmittance)
+    assert abs(out.numpy()[0] / T - 1.0) < 2e-5
+    np.testing.assert_allclose(o.grad.numpy()[0], SIGMA * T * (p_np - o_np) / r, atol=1e-5)
+    np.testing.assert_allclose(p.grad.numpy()[0], -SIGMA * T * (p_np - o_np) / r, atol=1e-5)
