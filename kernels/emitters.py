@@ -8,8 +8,8 @@ the returned pdf is detached, for multiple importance sampling.
 """
 import warp as wp
 
-from .autodiff import detach_f, detach_v
-from .constants import EMITTER_AREA, EMITTER_CONSTANT, EMITTER_POINT, EMITTER_SPOT, INV_FOUR_PI
+from .autodiff import detach_f
+from .constants import EMITTER_AREA, EMITTER_CONSTANT, EMITTER_SPOT, INV_FOUR_PI
 from .geometry import Geometry, face_area, face_point, shading_normal
 from .sampling import square_to_uniform_sphere, square_to_uniform_triangle
 

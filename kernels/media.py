@@ -20,7 +20,7 @@ added after it: a segment boundary b between media with extinction σ⁻ and σ�
 import warp as wp
 
 from .autodiff import detach_f, detach_v
-from .constants import MEDIUM_HETEROGENEOUS, MEDIUM_HOMOGENEOUS
+from .constants import MEDIUM_HOMOGENEOUS
 from .geometry import Geometry, face_distance, find_face, medium_after
 
 # Crossings of index-matched interfaces per ray whose motion is differentiated (walk).

@@ -16,8 +16,8 @@ from .autodiff import detach_f, detach_v
 from .bsdf import BSDFs, bsdf_delta_weight, bsdf_eval, bsdf_pdf, bsdf_sample
 from .camera import Camera, camera_ray
 from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
-from .geometry import Geometry, face_normal, medium_after, ray_triangle, shading_normal
-from .media import WALK_ESCAPED, WALK_MEDIUM, WALK_REACHED, WALK_SURFACE, Media, sigma_t_at, walk
+from .geometry import Geometry, medium_after, ray_triangle, shading_normal
+from .media import WALK_ESCAPED, WALK_MEDIUM, WALK_REACHED, Media, sigma_t_at, walk
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local, to_world
 
@@ -154,7 +154,6 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
                              geo.vertices[geo.indices[3 * face + 1]],
                              geo.vertices[geo.indices[3 * face + 2]])
     x = o + t * d
-    n_g = face_normal(geo, face)
     n_s = shading_normal(geo, face, b1, b2)
     shape = geo.tri_shape[face]
     v_beta = beta                                  # throughput arriving at x

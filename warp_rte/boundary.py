@@ -386,7 +386,6 @@ class BoundaryTerms:
         adj_flat = None if adj is None else np.ascontiguousarray(adj.reshape(-1, 3), np.float32)
         image = np.zeros((self.H * self.W, 3), np.float64)
         results: dict = {}
-        stats = []
         tasks = []
         if self._anything_moves() and self.terms & {"vertex", "surface", "medium", "C"} and self.sppse > 0:
             tasks += [("path", r0 * self.W, r1 * self.W) for r0, r1 in row_chunks(self.H)]

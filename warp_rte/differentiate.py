@@ -147,7 +147,6 @@ class Differentiator:
         Returns (launch, opt, adj_image): `adj_image` ((p1 - p0,) vec3) may be refilled and
         `opt.pixel_begin` moved (then `launch.set_param_by_name("opt", opt)`) between launches.
         """
-        ds = self.ds
         n = p1 - p0
         opt = make_options(self.scene, self.spp, self.seed, p0, differentiable=True)
         img = wp.zeros(n, dtype=wp.vec3, device=self.device)
