@@ -54,13 +54,13 @@ from .camera import Camera, camera_ray
 from .constants import (BSDF_CONDUCTOR, BSDF_DIELECTRIC, BSDF_DIFFUSE, BSDF_NULL, BSDF_ROUGHCONDUCTOR,
                         MEDIUM_HOMOGENEOUS)
 from .edges import Edges, edge_candidate, subtended_angle
-from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
+from .emitters import Emitters, area_emitter_pdf, environment_pdf
 from .geometry import Geometry, face_normal, find_face, medium_after, ray_triangle, shading_normal
 from .media import WALK_REACHED, WALK_SURFACE, Media, mean3, sigma_t_at, walk
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local
 from .volpath import (VERTEX_ESCAPED, VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, Options, bounce,
-                      radiance, transmittance)
+                      medium_nee, radiance)
 
 MODE_FORWARD = wp.constant(0)
 MODE_REVERSE = wp.constant(1)
@@ -90,14 +90,21 @@ class BoundaryOptions:
 
 # ----------------------------------------------------------------------------- tangents
 @wp.func
+def camera_ray_parts(cam: Camera, x: float, y: float):
+    """camera_ray's intermediate values at film point (x, y): (sx, sy) in [-1, 1], the
+    unnormalised direction's length lw and the unit direction d."""
+    sx = 2.0 * x / float(cam.width) - 1.0
+    sy = 1.0 - 2.0 * y / float(cam.height)
+    w = cam.frame[3] + sx * cam.frame[1] + sy * cam.frame[2]
+    lw = wp.length(w)
+    return sx, sy, lw, w / lw
+
+
+@wp.func
 def camera_ray_tangent(cam: Camera, cam_vel: wp.array(dtype=wp.vec3), x: float, y: float):
     """Tangents (ȯ, ḋ) of camera_ray(cam, x, y) for the frame velocity cam_vel (4,)."""
     f = cam.frame[3]
-    sx = 2.0 * x / float(cam.width) - 1.0
-    sy = 1.0 - 2.0 * y / float(cam.height)
-    w = f + sx * cam.frame[1] + sy * cam.frame[2]
-    lw = wp.length(w)
-    d = w / lw
+    sx, sy, lw, d = camera_ray_parts(cam, x, y)
     w_dot = cam_vel[3] + sx * cam_vel[1] + sy * cam_vel[2]
     d_dot = (w_dot - d * wp.dot(d, w_dot)) / lw
     df = wp.dot(d, f)
@@ -112,11 +119,7 @@ def camera_ray_adjoint(cam: Camera, g_frame: wp.array(dtype=wp.vec3), x: float, 
                        g_o: wp.vec3, g_d: wp.vec3):
     """Reverse of camera_ray: adds the frame's adjoint for adjoints (g_o, g_d) of (o, d)."""
     f = cam.frame[3]
-    sx = 2.0 * x / float(cam.width) - 1.0
-    sy = 1.0 - 2.0 * y / float(cam.height)
-    w = f + sx * cam.frame[1] + sy * cam.frame[2]
-    lw = wp.length(w)
-    d = w / lw
+    sx, sy, lw, d = camera_ray_parts(cam, x, y)
     df = wp.dot(d, f)
     c = cam.near_clip / df
     g_c = wp.dot(g_o, d)
@@ -441,16 +444,7 @@ def lins_estimate(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
     phase-sampled side path, exactly as `bounce` scatters at a medium vertex at `depth`."""
     ptype = media.phase_type[medium]
     g = media.g[medium]
-    L = wp.vec3(0.0)
-    if media.sample_emitters[medium] == 1:
-        wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
-        if le_w[0] + le_w[1] + le_w[2] > 0.0:
-            T, rng = transmittance(geo, media, media, x, wl, dist, medium, -1, rng)
-            fp = phase_eval(ptype, g, wi_view, wl)
-            mis = float(1.0)
-            if pdf_l > 0.0:
-                mis = power_heuristic(pdf_l, fp)
-            L = L + wp.cw_mul(T, le_w) * (fp * mis)
+    L, rng = medium_nee(geo, media, media, em, x, wi_view, medium, rng)
     u = wp.vec2(wp.randf(rng), wp.randf(rng))
     wo = phase_sample(ptype, g, wi_view, u)
     pdf = phase_eval(ptype, g, wi_view, wo)

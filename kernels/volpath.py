@@ -56,6 +56,25 @@ def transmittance(geo: Geometry, media: Media, media_d: Media, x: wp.vec3, w: wp
 
 
 @wp.func
+def medium_nee(geo: Geometry, media: Media, media_d: Media, em: Emitters, x: wp.vec3,
+               wi_view: wp.vec3, medium: int, rng: wp.uint32):
+    """Next-event estimation at a medium vertex x: fp · Le G / p · T · w_mis (RGB, the
+    throughput's to multiply; 0 where the medium does not sample emitters). The MIS weight
+    is live, as pdf_l (kernels/emitters.py)."""
+    out = wp.vec3(0.0)
+    if media.sample_emitters[medium] == 1:
+        wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
+        if le_w[0] + le_w[1] + le_w[2] > 0.0:
+            T, rng = transmittance(geo, media, media_d, x, wl, dist, medium, -1, rng)
+            fp = phase_eval(media.phase_type[medium], media.g[medium], wi_view, wl)
+            mis = float(1.0)
+            if pdf_l > 0.0:
+                mis = power_heuristic(pdf_l, fp)
+            out = wp.cw_mul(T, le_w) * (fp * mis)
+    return out, rng
+
+
+@wp.func
 def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: Media,
            em: Emitters, opt: Options,
            o: wp.vec3, d: wp.vec3, beta: wp.vec3, L: wp.vec3, medium: int, depth: int,
@@ -126,16 +145,8 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
         g = media.g[medium]
         g_d = media_d.g[medium]
         ptype = media.phase_type[medium]
-        # ---------------- next-event estimation: fp · Le G / p · T · w_mis
-        if media.sample_emitters[medium] == 1:
-            wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
-            if le_w[0] + le_w[1] + le_w[2] > 0.0:
-                T, rng = transmittance(geo, media, media_d, x, wl, dist, medium, -1, rng)
-                fp = phase_eval(ptype, g, wi_view, wl)
-                mis = float(1.0)
-                if pdf_l > 0.0:
-                    mis = power_heuristic(pdf_l, phase_eval(ptype, g, wi_view, wl))   # live, as pdf_l
-                L = L + wp.cw_mul(beta, wp.cw_mul(T, le_w)) * (fp * mis)
+        nee, rng = medium_nee(geo, media, media_d, em, x, wi_view, medium, rng)
+        L = L + wp.cw_mul(beta, nee)
         # ---------------- phase sampling: weight fp(π) / fp_detached
         u = wp.vec2(wp.randf(rng), wp.randf(rng))
         wo = phase_sample(ptype, g_d, detach_v(wi_view), u)
