@@ -25,8 +25,8 @@ Translation and rotation nearly trade for each other in one view (a sideways ste
 like a turn, but for parallax), so the fit first lines the image up and then creeps along
 that valley; a large first step (lr 0.05, decaying by 0.99 an iteration) gets it there
 within 220 iterations. Measured on this project's 2-core machine, defaults (optimiser seed
-0): translation (0.102, -0.163, 0.074), 1.80 % of the range off; orientation 0.28 degrees
-off; 1.94 core-seconds per iteration (1.72 s wall, sharing the machine). With lr 0.02 and
+0): translation (0.103, -0.161, 0.076), 1.67 % of the range off; orientation 0.26 degrees
+off; 2.07 core-seconds per iteration (1.07 s wall). With lr 0.02 and
 no decay: 2.0 %; LD_MMA (one seed for all evaluations, 16 spp) stalls after 40
 evaluations, at 13 %.
 """

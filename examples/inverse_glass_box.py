@@ -24,8 +24,8 @@ Writes loss.png, params.png, target.png, start.png and recovered.png (the camera
 range, and the cost per iteration (wall and core seconds).
 
 Measured on this project's 2-core machine, defaults (optimiser seed 0): roughness 0.2020
-(0.45 % of the range), cube offset (0.0992, -0.0702, 0.0528) (1.64 %); 3.35 s and 6.54
-core-seconds per iteration. At 8 spp, 2.24 %, 3.6 core-seconds: the boundary terms seen
+(0.45 % of the range), cube offset (0.0992, -0.0702, 0.0528) (1.64 %); 3.4-3.6 s and
+6.5-6.8 core-seconds per iteration (two runs). At 8 spp, 2.24 %, 3.6 core-seconds: the boundary terms seen
 through rough glass are the noisy part (edges are chosen by angle, not by the GGX lobe).
 """
 from __future__ import annotations
