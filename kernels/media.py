@@ -25,6 +25,8 @@ from .geometry import Geometry, face_distance, find_face, medium_after
 
 # Crossings of index-matched interfaces per ray whose motion is differentiated (walk).
 MAX_LIVE_CROSSINGS = wp.constant(4)
+crossing_faces = wp.types.vector(length=4, dtype=int)      # (MAX_LIVE_CROSSINGS,) face or -1
+crossing_jumps = wp.types.matrix(shape=(4, 3), dtype=float)  # a row per crossing: σ⁺ - σ⁻ (RGB)
 
 
 @wp.struct
@@ -172,18 +174,9 @@ def walk_loop(geo: Geometry, media: Media, media_d: Media,
     t_out = float(t_max)
     n_cross = int(0)
     # the first MAX_LIVE_CROSSINGS crossings: face, detached distance, jump σ⁺ - σ⁻ there
-    c_face0 = int(-1)
-    c_face1 = int(-1)
-    c_face2 = int(-1)
-    c_face3 = int(-1)
-    c_t0 = float(0.0)
-    c_t1 = float(0.0)
-    c_t2 = float(0.0)
-    c_t3 = float(0.0)
-    c_jump0 = wp.vec3(0.0)
-    c_jump1 = wp.vec3(0.0)
-    c_jump2 = wp.vec3(0.0)
-    c_jump3 = wp.vec3(0.0)
+    c_face = crossing_faces(-1, -1, -1, -1)
+    c_t = wp.vec4(0.0)
+    c_jump = crossing_jumps()
     while outcome < 0:
         face, t_hit = find_face(geo, o_d, d_d, t_cur, t_max, skip)
         t_end = t_hit           # detached end of this segment
@@ -258,30 +251,17 @@ def walk_loop(geo: Geometry, media: Media, media_d: Media,
                 m_next = medium_after(geo, face, d_d, medium)
                 x_c = o_d + t_hit * d_d
                 jump = medium_sigma(media_d, m_next, x_c) - medium_sigma(media_d, medium, x_c)
-                if n_cross == 0:
-                    c_face0 = face
-                    c_t0 = t_hit
-                    c_jump0 = jump
-                elif n_cross == 1:
-                    c_face1 = face
-                    c_t1 = t_hit
-                    c_jump1 = jump
-                elif n_cross == 2:
-                    c_face2 = face
-                    c_t2 = t_hit
-                    c_jump2 = jump
-                elif n_cross == 3:
-                    c_face3 = face
-                    c_t3 = t_hit
-                    c_jump3 = jump
+                if n_cross < MAX_LIVE_CROSSINGS:
+                    c_face[n_cross] = face
+                    c_t[n_cross] = t_hit
+                    c_jump[n_cross] = jump
                 medium = m_next
                 t_cur = t_hit
                 skip = face
                 n_cross = n_cross + 1
                 if n_cross > 1024:
                     outcome = WALK_SURFACE     # a degenerate ray stuck in coplanar faces
-    return (outcome, face_out, t_out, medium, logw, rng, c_face0, c_face1, c_face2, c_face3,
-            c_t0, c_t1, c_t2, c_t3, c_jump0, c_jump1, c_jump2, c_jump3)
+    return outcome, face_out, t_out, medium, logw, rng, c_face, c_t, c_jump
 
 
 @wp.func
@@ -299,16 +279,13 @@ def walk(geo: Geometry, media: Media, media_d: Media,
     Returns (outcome, face, t (detached distance of the event), medium at the event,
     log weight (RGB, differentiable), rng).
     """
-    (outcome, face_out, t_out, medium, logw, rng, c_face0, c_face1, c_face2, c_face3,
-     c_t0, c_t1, c_t2, c_t3, c_jump0, c_jump1, c_jump2, c_jump3) = walk_loop(
+    outcome, face_out, t_out, medium, logw, rng, c_face, c_t, c_jump = walk_loop(
         geo, media, media_d, o, d, medium, start_face, detach_f(t_max), sampled, rng)
     o_d = detach_v(o)
     d_d = detach_v(d)
     # ---------------- motion of the segment ends (see the module docstring), outside the loop
-    logw = logw + boundary_log_weight(geo, c_face0, o, d, c_t0, c_jump0)
-    logw = logw + boundary_log_weight(geo, c_face1, o, d, c_t1, c_jump1)
-    logw = logw + boundary_log_weight(geo, c_face2, o, d, c_t2, c_jump2)
-    logw = logw + boundary_log_weight(geo, c_face3, o, d, c_t3, c_jump3)
+    for j in range(MAX_LIVE_CROSSINGS):
+        logw = logw + boundary_log_weight(geo, c_face[j], o, d, c_t[j], c_jump[j])
     if medium >= 0:
         sig_end = medium_sigma(media_d, medium, o_d + t_out * d_d)
         if outcome == WALK_SURFACE and face_out >= 0:
