@@ -64,7 +64,6 @@ from .volpath import (VERTEX_ESCAPED, VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE
 
 MODE_FORWARD = wp.constant(0)
 MODE_REVERSE = wp.constant(1)
-MAX_VERTICES = wp.constant(17)     # path vertices tracked (GRAD_MAX_DEPTH + 1)
 
 
 @wp.struct
@@ -86,6 +85,8 @@ class BoundaryOptions:
     film_w: int
     film_h: int
     light_frac: float       # share of edge samples guided toward the emitters' cones
+    max_vertices: int       # reverse mode: scratch entries a thread (a longer path is
+                            # counted in stats[1]; the host runs it again with more)
 
 
 # ----------------------------------------------------------------------------- tangents
@@ -717,13 +718,14 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
     One thread per pixel from bopt.pixel_begin on. Forward: out_image (pixels of this
     launch,) gets ∂I/∂π·direction. Reverse: adj_image (same pixels) are the pixel adjoints;
     g_vertices (V,) and g_frame (4,) get ∂loss/∂(world vertices, camera frame).
-    s_*: per-thread scratch, MAX_VERTICES entries a thread (reverse mode).
+    s_*: per-thread scratch, bopt.max_vertices entries a thread (reverse mode). Forward
+    mode carries tangents and follows paths of any depth.
     """
     tid = wp.tid()
     pixel = bopt.pixel_begin + tid
     acc = wp.vec3(0.0)
     adj = adj_image[tid] / float(bopt.spp)
-    base = tid * MAX_VERTICES
+    base = tid * bopt.max_vertices
     for s in range(bopt.spp):
         rng = wp.rand_init(int(wp.rand_init(bopt.seed, pixel)), s)
         fx = float(pixel % cam.width) + wp.randf(rng)
@@ -744,7 +746,7 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
         o_face = int(-1)
         moving = bopt.cam_moves
         n_v = int(0)
-        while alive == 1 and n_v < MAX_VERTICES:
+        while alive == 1 and (bopt.mode == MODE_FORWARD or n_v < bopt.max_vertices):
             o_prev = o
             d_prev = d
             med_prev = medium
@@ -764,7 +766,7 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
                 if depth_prev > opt.rr_depth:
                     beta_pre = beta_prev / wp.min(wp.max(wp.max(beta_prev[0], beta_prev[1]), beta_prev[2]), 0.95)
                 k = base + n_v
-                rng_b = wp.rand_init(int(wp.rand_init(bopt.seed + 7919, pixel)), s * MAX_VERTICES + n_v)
+                rng_b = wp.rand_init(int(wp.rand_init(int(wp.rand_init(bopt.seed + 7919, pixel)), s)), n_v)
                 # ---------------- the vertex as a function of the parameters
                 y = v_pos
                 t = float(1.0e30)
@@ -836,6 +838,8 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
                 n_v = n_v + 1
                 if v_kind == VERTEX_ESCAPED:
                     alive = 0
+        if alive == 1:                 # the scratch was full: the host runs this launch again
+            wp.atomic_add(stats, 1, 1)
         # ---------------- reverse: carry the vertices' adjoints back to the camera
         if bopt.mode == MODE_REVERSE and n_v > 0:
             g = wp.vec3(0.0)

@@ -6,9 +6,11 @@ can differentiate it (warp-notes.md, estimator.md §3):
 - every sampling decision uses detached values (the `*_d` structs, `detach_*`), and every
   weight is f(π) / p_detached: its derivative is term (A);
 - hit points, normals and distances are recomputed from the live vertex arrays;
-- `bounce` holds one scattering event. The gradient kernel unrolls it `GRAD_MAX_DEPTH`
-  times (a constant loop with an `alive` flag, replayed exactly by the backward pass);
-  the forward-only render kernel runs the same `bounce` in a dynamic loop.
+- `bounce` holds one scattering event. The forward-only render kernel runs it in a
+  dynamic loop. The differentiable kernel, `path_segment_kernel`, unrolls it
+  `GRAD_SEGMENT` times (a constant loop with an `alive` flag, replayed exactly by the
+  backward pass) and carries the path state in and out through `PathStates` arrays, so a
+  path of any depth is a chain of launches, each one differentiated (docs/gradient.md).
 """
 import warp as wp
 
@@ -27,9 +29,10 @@ VERTEX_SURFACE = wp.constant(1)
 VERTEX_MEDIUM = wp.constant(2)
 VERTEX_ESCAPED = wp.constant(3)   # no vertex: the free flight left the scene
 
-# Scattering events the gradient kernel unrolls (Mitsuba's max_depth counts these + 1).
-GRAD_MAX_DEPTH = 16
-wp.set_module_options({"max_unroll": GRAD_MAX_DEPTH})
+# Scattering events one differentiable launch unrolls. A gradient of any depth chains
+# launches; 4 was the fastest of 2, 4, 8 and 16 (benchmarks/profile.py, docs/gradient.md).
+GRAD_SEGMENT = 4
+wp.set_module_options({"max_unroll": GRAD_SEGMENT})
 
 
 @wp.struct
@@ -38,8 +41,30 @@ class Options:
     rr_depth: int
     hide_emitters: int
     seed: int
-    spp: int
-    pixel_begin: int        # first pixel (row-major) of this launch; thread i is pixel_begin + i
+    spp: int                # samples per pixel in all (each sample weighs 1 / spp)
+    pixel_begin: int        # first pixel (row-major) of this launch
+    sample_begin: int       # path_segment_kernel: first sample index of this launch
+    sample_count: int       # path_segment_kernel: samples per pixel in this launch
+
+
+@wp.struct
+class PathStates:
+    """The state of n camera paths between two differentiable launches: each array is
+    (n,), thread i = (pixel_begin + i // sample_count, sample_begin + i % sample_count).
+    The float arrays require grad: the adjoint of one launch's outputs is the next
+    (earlier) launch's incoming adjoint. Field meanings: see `bounce`."""
+    o: wp.array(dtype=wp.vec3)
+    d: wp.array(dtype=wp.vec3)
+    beta: wp.array(dtype=wp.vec3)
+    L: wp.array(dtype=wp.vec3)
+    last_pos: wp.array(dtype=wp.vec3)
+    last_pdf: wp.array(dtype=float)
+    medium: wp.array(dtype=int)
+    depth: wp.array(dtype=int)
+    alive: wp.array(dtype=int)
+    count_direct: wp.array(dtype=int)
+    o_face: wp.array(dtype=int)
+    rng: wp.array(dtype=wp.uint32)
 
 
 @wp.func
@@ -277,19 +302,21 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
 
 
 @wp.kernel
-def path_kernel(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: Media,
-                em: Emitters, cam: Camera, opt: Options, image: wp.array(dtype=wp.vec3)):
-    """Differentiable: the same estimator, `bounce` unrolled GRAD_MAX_DEPTH times.
+def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: Media,
+                        em: Emitters, cam: Camera, opt: Options, first: int,
+                        s_in: PathStates, s_out: PathStates):
+    """Differentiable: GRAD_SEGMENT scattering events of one camera path a thread.
 
-    Record on a tape (or launch with adjoint=True) for term (A). The loop over samples is
-    dynamic, which is fine: its body depends only on the sample index and is summed
-    linearly (warp-notes.md). image: (pixels of this launch,).
+    first = 1: the paths start at the camera (s_in is not read); else they go on from
+    s_in. Writes the state after the last event to s_out (alive = 0 once a path ends; its
+    L is then final). Launched forward until no path is alive, then with adjoint=True in
+    reverse order (warp_rte.differentiate), this is term (A) for paths of any depth.
+    One thread per sample, not one per pixel: the state between launches is per sample.
     """
     tid = wp.tid()
-    pixel = opt.pixel_begin + tid
-    acc = wp.vec3(0.0)
-    for s in range(opt.spp):
-        o, d, rng = sample_start(cam, opt, pixel, s)
+    if first == 1:
+        pixel = opt.pixel_begin + tid / opt.sample_count
+        o, d, rng = sample_start(cam, opt, pixel, opt.sample_begin + tid % opt.sample_count)
         beta = wp.vec3(1.0)
         L = wp.vec3(0.0)
         medium = cam.medium
@@ -299,10 +326,34 @@ def path_kernel(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media
         last_pdf = float(0.0)
         count_direct = int(1)
         o_face = int(-1)
-        for k in range(GRAD_MAX_DEPTH):
+    else:
+        o = s_in.o[tid]
+        d = s_in.d[tid]
+        beta = s_in.beta[tid]
+        L = s_in.L[tid]
+        medium = s_in.medium[tid]
+        depth = s_in.depth[tid]
+        alive = s_in.alive[tid]
+        last_pos = s_in.last_pos[tid]
+        last_pdf = s_in.last_pdf[tid]
+        count_direct = s_in.count_direct[tid]
+        o_face = s_in.o_face[tid]
+        rng = s_in.rng[tid]
+    for k in range(GRAD_SEGMENT):
+        if alive == 1:      # an ended path costs nothing more (structs are passed by value)
             (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
              v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
                 geo, bsdfs, bsdfs_d, media, media_d, em, opt,
                 o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
-        acc = acc + L
-    image[tid] = acc / float(opt.spp)
+    s_out.o[tid] = o
+    s_out.d[tid] = d
+    s_out.beta[tid] = beta
+    s_out.L[tid] = L
+    s_out.medium[tid] = medium
+    s_out.depth[tid] = depth
+    s_out.alive[tid] = alive
+    s_out.last_pos[tid] = last_pos
+    s_out.last_pdf[tid] = last_pdf
+    s_out.count_direct[tid] = count_direct
+    s_out.o_face[tid] = o_face
+    s_out.rng[tid] = rng

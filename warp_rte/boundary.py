@@ -31,6 +31,7 @@ EPS = 1.0e-4              # angular offset of side rays (radians)
 EPS_PX = 1.0e-3           # film offset of the camera side rays (pixels)
 OFFSET = 1.0e-5           # x_D⁻ sits this far (relative to the scene size) before the surface
 CAMERA_CHUNK = 8192       # camera edge samples per launch
+SCRATCH_VERTICES = 32     # path vertices a thread keeps in reverse mode at first (doubled as needed)
 LIGHT_FRAC = 0.8          # share of vertex edge samples guided toward the area emitters
 
 _OPAQUE_ONE_SIDED = ("diffuse", "conductor", "roughconductor")
@@ -350,6 +351,7 @@ class BoundaryTerms:
         b.film_w = self.W
         b.film_h = self.H
         b.light_frac = self.light_frac
+        b.max_vertices = SCRATCH_VERTICES
         return b
 
     def _emitter_spheres(self, V: np.ndarray):
@@ -411,26 +413,33 @@ class BoundaryTerms:
             n = b1 - b0
             gV = wp.zeros(nV, dtype=wp.vec3, device=dev)
             gF = wp.zeros(4, dtype=wp.vec3, device=dev)
-            st = wp.zeros(1, dtype=int, device=dev)
+            st = wp.zeros(2, dtype=int, device=dev)
             if kind == "path":
-                opt = make_options(self.scene, self.sppse, self.seed, b0, differentiable=True)
+                opt = make_options(self.scene, self.sppse, self.seed, b0)
                 bopt = self._bopt(mode, pixel_begin=b0)
                 out = wp.zeros(n, dtype=wp.vec3, device=dev)
                 a = wp.array(adj_flat[b0:b1] if adj_flat is not None else np.zeros((n, 3), np.float32),
                              dtype=wp.vec3, device=dev)
-                m = n * K.MAX_VERTICES if mode == K.MODE_REVERSE else 1
-                scratch = [wp.zeros(m, dtype=wp.vec3, device=dev), wp.zeros(m, dtype=wp.vec3, device=dev),
-                           wp.zeros(m, dtype=float, device=dev), wp.zeros(m, dtype=int, device=dev),
-                           wp.zeros(m, dtype=wp.vec3, device=dev), wp.zeros(m, dtype=float, device=dev),
-                           wp.zeros(m, dtype=wp.vec3, device=dev), wp.zeros(m, dtype=wp.vec3, device=dev)]
-                wp.launch(K.boundary_path_kernel, dim=n, device=dev,
-                          inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
-                                  self.edges, self.vmoves_wp, em_center, em_radius, vel_wp, cvel_wp,
-                                  a] + scratch,
-                          outputs=[out, gV, gF, st])
+                while True:
+                    # reverse mode keeps each path's vertices; a path longer than the
+                    # scratch is counted in st[1], and the launch runs again with twice as
+                    # many (same random numbers), so any depth is differentiated
+                    m = n * bopt.max_vertices if mode == K.MODE_REVERSE else 1
+                    scratch = [wp.zeros(m, dtype=t, device=dev) for t in
+                               (wp.vec3, wp.vec3, float, int, wp.vec3, float, wp.vec3, wp.vec3)]
+                    wp.launch(K.boundary_path_kernel, dim=n, device=dev,
+                              inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
+                                      self.edges, self.vmoves_wp, em_center, em_radius, vel_wp, cvel_wp,
+                                      a] + scratch,
+                              outputs=[out, gV, gF, st])
+                    if int(st.numpy()[1]) == 0:
+                        break
+                    bopt.max_vertices *= 2
+                    for buf in (gV, gF, st):
+                        buf.zero_()
                 res = out.numpy() if mode == K.MODE_FORWARD else None
             else:
-                opt = make_options(self.scene, 1, self.seed, 0, differentiable=True)
+                opt = make_options(self.scene, 1, self.seed, 0)
                 bopt = self._bopt(mode, sample_begin=b0)
                 out = wp.zeros(self.H * self.W, dtype=wp.vec3, device=dev)
                 a = full_adj_wp if full_adj_wp is not None else wp.zeros(1, dtype=wp.vec3, device=dev)

@@ -1,7 +1,10 @@
 """Derivatives of the image: `gradient` (reverse mode) and `derivative_image` (per pixel).
 
-Both run the same estimator, `kernels.volpath.path_kernel`, in reverse mode (term (A) of
-estimator.md). Chunks of pixels are launched on a thread pool; each chunk writes its own
+Both run the same estimator, `kernels.volpath.path_segment_kernel`, in reverse mode (term
+(A), docs/gradient.md): a chain of launches of GRAD_SEGMENT scattering events each, run
+forward until every path has ended, then backward in reverse order, so that the gradient
+differentiates paths of the same depth as the render. Chunks of pixels are launched on a
+thread pool; each chunk writes its own
 gradient buffers (CPU atomics are plain `+=`, warp-notes.md), and the buffers are summed
 in chunk order, so a gradient is deterministic whatever the number of threads. The summed
 adjoints of the world-space arrays are then carried to the parameters by the backward
@@ -14,8 +17,8 @@ vertices and camera frame, added to the interior ones before that same backward 
 """
 from __future__ import annotations
 
+import threading
 import warnings
-from concurrent.futures import ThreadPoolExecutor
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -23,13 +26,18 @@ import warp as wp
 
 from .boundary import BoundaryTerms, velocities
 from .boundary import unsupported as unsupported_boundary
-from .kernels.volpath import path_kernel
+from .kernels.media import MAX_LIVE_CROSSINGS
+from .kernels.volpath import PathStates, path_segment_kernel
 from .render import check_spp_seed, default_threads, make_options, row_chunks, run_chunks
 from .scene import Scene
 from .upload import DeviceScene
 
 # Fields whose change moves a visibility discontinuity: their derivative has boundary terms
 # (B) and (C) of estimator.md besides the interior term.
+# Camera paths one chain of launches carries at most (pixels x samples): bounds the memory
+# of the stored path states, (segments + 1) x 152 bytes a path, whatever spp is.
+SAMPLES_PER_LAUNCH = 4096
+
 _GEOMETRIC = {"shape": ("translate", "rotate", "vertex_positions"),
               "sensor": ("translate", "rotate", "fov"),
               "emitter": ("translate", "rotate")}
@@ -56,12 +64,32 @@ def _check_boundary(scene: Scene, names: Iterable[str], boundary: bool) -> list[
             "hard shadow edges) are not available in this version; pass boundary=False for the "
             "interior term (A) alone (it misses the derivative along those shadow edges)")
     geometric = [n for n in names if _is_geometric(scene, n)]
-    if geometric and any(e.type in ("point", "spot") for e in scene.emitters):
-        warnings.warn(
-            f"boundary terms for {geometric}: the hard shadows of point and spot lights are "
-            "discontinuities that are not projections of mesh edges; their motion is not "
-            "included (area lights and the environment are)", UserWarning, stacklevel=3)
+    if geometric:
+        for limit in _limits_hit(scene):
+            warnings.warn(f"derivative of {geometric}: {limit}", UserWarning, stacklevel=3)
     return geometric
+
+
+def _limits_hit(scene: Scene) -> list[str]:
+    """What the derivatives of moving geometry still miss in this scene (README, "Not
+    covered"), one sentence each; empty where nothing is missed."""
+    out = []
+    if any(e.type in ("point", "spot") for e in scene.emitters):
+        out.append("the hard shadows of point and spot lights are discontinuities that are "
+                   "not projections of mesh edges; their motion is not included (area lights "
+                   "and the environment are)")
+    smooth = sorted({sh.bsdf.id for sh in scene.shapes
+                     if sh.bsdf is not None and sh.bsdf.type in ("dielectric", "conductor")})
+    if smooth:
+        out.append(f"edges seen through or in the smooth BSDFs {smooth} (delta vertices) get "
+                   "no boundary term: the motion of a silhouette seen through smooth glass or "
+                   "in a mirror is missing")
+    n_null = sum(1 for sh in scene.shapes if sh.bsdf is not None and sh.bsdf.type == "null")
+    if 2 * n_null > MAX_LIVE_CROSSINGS:
+        out.append(f"{n_null} index-matched (null) shapes: a ray may cross more than "
+                   f"{MAX_LIVE_CROSSINGS} of their faces, and the motion of crossings after "
+                   f"the {MAX_LIVE_CROSSINGS}th along one ray is not differentiated")
+    return out
 
 
 def _edge_counts(spp: int, sppe: int | None, sppse: int | None) -> tuple[int, int]:
@@ -97,6 +125,18 @@ def _struct_view(s, with_grads: bool):
             v = view
         setattr(out, name, v)
     return out, grads
+
+
+_STATE_FLOATS = ("o", "d", "beta", "L", "last_pos", "last_pdf")
+
+
+def _path_states(n: int, device: str) -> PathStates:
+    """Path states of n paths; the float arrays require grad (see PathStates)."""
+    st = PathStates()
+    for name, dtype in PathStates.vars.items():
+        dt = dtype.type.dtype
+        setattr(st, name, wp.zeros(n, dtype=dt, device=device, requires_grad=name in _STATE_FLOATS))
+    return st
 
 
 class _Adjoints:
@@ -140,23 +180,47 @@ class Differentiator:
         self.bsdfs_d = _struct_view(self.ds.bsdfs, False)[0]
         self.media_d = _struct_view(self.ds.media, False)[0]
 
-    def adjoint_launch(self, p0: int, p1: int, buf: _Adjoints):
-        """A recorded reverse-mode launch of the path kernel over pixels [p0, p1).
+    def trace(self, p0: int, p1: int, s0: int, count: int, buf: _Adjoints) -> list:
+        """Forward launches of the path kernel for pixels [p0, p1), samples [s0, s0 + count)
+        of each, until every path has ended. Returns (opt, states): states[k + 1] is the
+        state after launch k (states[0] is a placeholder: launch 0 starts at the camera)."""
+        n = (p1 - p0) * count
+        opt = make_options(self.scene, self.spp, self.seed, p0, s0, count)
+        states = [_path_states(1, self.device)]
+        while True:
+            out = _path_states(n, self.device)
+            wp.launch(path_segment_kernel, dim=n, device=self.device,
+                      inputs=self._args(buf, opt, len(states) == 1, states[-1], out))
+            states.append(out)
+            if not out.alive.numpy().any():
+                return opt, states
 
-        Launching it adds ∂(Σ adj_image · I)/∂(live arrays) into `buf`'s gradients.
-        Returns (launch, opt, adj_image): `adj_image` ((p1 - p0,) vec3) may be refilled and
-        `opt.pixel_begin` moved (then `launch.set_param_by_name("opt", opt)`) between launches.
-        """
-        n = p1 - p0
-        opt = make_options(self.scene, self.spp, self.seed, p0, differentiable=True)
-        img = wp.zeros(n, dtype=wp.vec3, device=self.device)
-        adj_img = wp.zeros(n, dtype=wp.vec3, device=self.device)
+    def backprop(self, opt, states: list, adj_paths: np.ndarray, buf: _Adjoints) -> None:
+        """Add ∂(Σ adj_paths · L)/∂(live arrays) into `buf`'s gradients: the adjoint
+        launches of `trace`'s chain, last first. adj_paths: (paths, 3) adjoint of each
+        path's radiance (the pixel's adjoint / spp)."""
+        for st in states:
+            for name in _STATE_FLOATS:
+                getattr(st, name).grad.zero_()
+        states[-1].L.grad.assign(adj_paths)
+        for k in range(len(states) - 2, -1, -1):
+            args = self._args(buf, opt, k == 0, states[k], states[k + 1])
+            wp.launch(path_segment_kernel, dim=len(states[-1].L), device=self.device,
+                      inputs=args, adj_inputs=args, adjoint=True)
+
+    def accumulate(self, p0: int, p1: int, adj_pixels: np.ndarray, buf: _Adjoints) -> None:
+        """Add ∂(Σ adj_pixels · I)/∂(live arrays) over pixels [p0, p1) into `buf`'s
+        gradients, in batches of at most SAMPLES_PER_LAUNCH paths. adj_pixels: (p1 - p0, 3)."""
+        count = max(1, min(self.spp, SAMPLES_PER_LAUNCH // (p1 - p0)))
+        for s0 in range(0, self.spp, count):
+            c = min(count, self.spp - s0)
+            opt, states = self.trace(p0, p1, s0, c, buf)
+            self.backprop(opt, states, np.repeat(adj_pixels / self.spp, c, axis=0), buf)
+
+    def _args(self, buf: _Adjoints, opt, first: bool, s_in, s_out) -> list:
         g, b, m, e, c = buf.structs
-        args = [g, b, self.bsdfs_d, m, self.media_d, e, c, opt]
         # struct adjoints go to the .grad of the structs' own arrays (see _struct_view)
-        launch = wp.launch(path_kernel, dim=n, device=self.device, inputs=args, outputs=[img],
-                           adj_inputs=args, adj_outputs=[adj_img], adjoint=True, record_cmd=True)
-        return launch, opt, adj_img
+        return [g, b, self.bsdfs_d, m, self.media_d, e, c, opt, int(first), s_in, s_out]
 
     def leaf_gradients(self, live_adjoints: dict[int, np.ndarray]) -> dict[str, np.ndarray | float]:
         """Carry adjoints of the live arrays (by id) to the parameters, through the tape."""
@@ -212,9 +276,7 @@ def gradient(scene: Scene, image_adjoint: np.ndarray, params: Sequence[str],
     def work(p0: int, p1: int) -> None:
         buf = _Adjoints(D.ds)
         if np.any(flat[p0:p1] != 0):         # rows without adjoint contribute nothing
-            launch, _, adj_img = D.adjoint_launch(p0, p1, buf)
-            adj_img.assign(flat[p0:p1])
-            launch.launch()
+            D.accumulate(p0, p1, flat[p0:p1], buf)
         bufs[p0] = buf
 
     run_chunks(work, chunks, threads, progress, "gradient")
@@ -260,51 +322,35 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
     vel = velocities(D.ds, param, direction) if geometric else None
     n_pix = D.W * D.H
     out = np.zeros((n_pix, 3), np.float32)
-    batch = 4 * D.threads
-    pool = ThreadPoolExecutor(max_workers=D.threads) if D.threads > 1 else None
-    bufs = [_Adjoints(D.ds) for _ in range(batch)]
-    launches = [D.adjoint_launch(0, 1, buf) for buf in bufs]
     unit = np.eye(3, dtype=np.float32)
-    jobs = [(p, c) for p in range(n_pix) for c in range(3)]
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=len(jobs), desc="derivative image", unit="px·ch")
+    local = threading.local()           # one set of gradient buffers a worker thread
 
-    def work(k: int, p: int, c: int) -> None:
-        launch, opt, adj_img = launches[k]
-        bufs[k].zero()
-        adj_img.assign(unit[c:c + 1])
-        opt.pixel_begin = p
-        launch.set_param_by_name("opt", opt)
-        launch.launch()
+    def work(p0: int, p1: int) -> None:
+        buf = getattr(local, "buf", None)
+        if buf is None:
+            buf = local.buf = _Adjoints(D.ds)
+        for p in range(p0, p1):
+            opt, states = D.trace(p, p + 1, 0, D.spp, buf)     # one pixel, its spp paths
+            for c in range(3):
+                buf.zero()
+                D.backprop(opt, states, np.repeat(unit[c:c + 1] / D.spp, D.spp, axis=0), buf)
+                out[p, c] = pixel_derivative(buf)
 
-    try:
-        for j0 in range(0, len(jobs), batch):
-            part = jobs[j0:j0 + batch]
-            if pool is None:
-                for k, (p, c) in enumerate(part):
-                    work(k, p, c)
-            else:
-                list(pool.map(lambda a: work(*a), [(k, p, c) for k, (p, c) in enumerate(part)]))
-            for k, (p, c) in enumerate(part):
-                grads = {id(live): a.numpy() for live, a in bufs[k].pairs()}
-                if id(leaf) in grads:       # a parameter the path kernel reads directly
-                    g = D.extract(param, grads[id(leaf)])
-                elif vel is not None and all(key in vel for key in grads):
-                    # a pose with known velocities of the live arrays: J·direction
-                    out[p, c] = float(sum(np.sum(g64 * vel[key]) for key, g64 in grads.items()))
-                    continue
-                else:                       # a pose: through the setup tape, serially
-                    g = D.leaf_gradients(grads)[param]
-                out[p, c] = float(np.sum(np.asarray(g) * direction))
-            if bar is not None:
-                bar.update(len(part))
-    finally:
-        if pool is not None:
-            pool.shutdown()
-        if bar is not None:
-            bar.close()
+    def pixel_derivative(buf: _Adjoints) -> float:
+        grads = {id(live): a.numpy() for live, a in buf.pairs()}
+        if id(leaf) in grads:               # a parameter the path kernel reads directly
+            g = D.extract(param, grads[id(leaf)])
+        elif vel is not None and all(key in vel for key in grads):
+            # a pose with known velocities of the live arrays: J·direction
+            return float(sum(np.sum(g64 * vel[key]) for key, g64 in grads.items()))
+        else:                               # a pose: through the setup tape, serially
+            with tape_lock:
+                g = D.leaf_gradients(grads)[param]
+        return float(np.sum(np.asarray(g) * direction))
+
+    tape_lock = threading.Lock()
+    run_chunks(work, [(p, min(p + D.W, n_pix)) for p in range(0, n_pix, D.W)], D.threads,
+               progress, "derivative image")
     out = out.reshape(D.H, D.W, 3)
     if geometric:
         e, se = _edge_counts(D.spp, sppe, sppse)

@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 import warp as wp
 
-from .kernels.volpath import GRAD_MAX_DEPTH, Options, render_kernel
+from .kernels.volpath import Options, render_kernel
 from .scene import Scene
 from .upload import DeviceScene
 
@@ -26,20 +26,23 @@ def default_threads() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def make_options(scene: Scene, spp: int, seed: int, pixel_begin: int, differentiable: bool = False) -> Options:
-    """Kernel options for a launch whose thread i renders pixel `pixel_begin + i`."""
+def make_options(scene: Scene, spp: int, seed: int, pixel_begin: int,
+                 sample_begin: int = 0, sample_count: int | None = None) -> Options:
+    """Kernel options for a launch that starts at pixel `pixel_begin` (row-major).
+
+    The render, gradient and boundary kernels all trace to the integrator's max_depth (any
+    depth: the gradient chains launches, warp_rte.differentiate). sample_begin and
+    sample_count (default spp) pick the samples of a path_segment_kernel launch."""
     integ = scene.integrator
     opt = Options()
-    max_depth = UNLIMITED_DEPTH if integ.max_depth < 0 else int(integ.max_depth)
-    if differentiable:
-        # the gradient kernel unrolls GRAD_MAX_DEPTH scattering events (Mitsuba depth + 1)
-        max_depth = min(max_depth, GRAD_MAX_DEPTH + 1)
-    opt.max_depth = max_depth
+    opt.max_depth = UNLIMITED_DEPTH if integ.max_depth < 0 else int(integ.max_depth)
     opt.rr_depth = int(integ.rr_depth)
     opt.hide_emitters = int(integ.hide_emitters)
     opt.seed = int(seed)
     opt.spp = int(spp)
     opt.pixel_begin = int(pixel_begin)
+    opt.sample_begin = int(sample_begin)
+    opt.sample_count = int(spp if sample_count is None else sample_count)
     return opt
 
 
