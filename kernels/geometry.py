@@ -118,6 +118,15 @@ def find_face(geo: Geometry, o: wp.vec3, d: wp.vec3, t_min: float, t_max: float,
     return face, t
 
 
+@wp.func_grad(find_face)
+def _adj_find_face(geo: Geometry, o: wp.vec3, d: wp.vec3, t_min: float, t_max: float,
+                   skip_face: int, adj_face: int, adj_t: float):
+    """find_face is detached, so its adjoint is empty. Without this, Warp's adjoint of every
+    caller replays the BVH queries again (each adjoint function replays its own forward
+    pass, so nested callers multiply them); measured in benchmarks/profile.py."""
+    pass
+
+
 @wp.func
 def medium_after(geo: Geometry, face: int, w: wp.vec3, current: int) -> int:
     """Medium a ray in direction w is in after leaving triangle `face` (normals point out)."""
