@@ -15,6 +15,24 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def _load_stdlib_profile() -> None:
+    """Import the standard library's `profile` while this folder is off the module path.
+
+    benchmarks/profile.py has the same name, and cProfile, which Warp imports, imports
+    `profile`: with this folder first on sys.path (as for every script run from here) it
+    would get our script. Once the standard module is in sys.modules, it is the one used."""
+    here = Path(__file__).resolve().parent
+    saved = sys.path[:]
+    sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != here]
+    try:
+        import cProfile  # noqa: F401  (imports the standard `profile`)
+    finally:
+        sys.path[:] = saved
+
+
+_load_stdlib_profile()
 EXAMPLE = REPO / "examples" / "scenes" / "fog_spot.xml"
 
 # Fields that move geometry (a visibility discontinuity) or a medium's grid: left out of the

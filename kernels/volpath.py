@@ -2,7 +2,7 @@
 
 Structure follows Mitsuba 3's `volpath` (depth counting, Russian roulette, next-event
 estimation with power-heuristic MIS at surfaces and in media), written so that `wp.Tape`
-can differentiate it (warp-notes.md, estimator.md §3):
+can differentiate it (docs/warp-notes.md, docs/estimator.md §3):
 - every sampling decision uses detached values (the `*_d` structs, `detach_*`), and every
   weight is f(π) / p_detached: its derivative is term (A);
 - hit points, normals and distances are recomputed from the live vertex arrays;
@@ -45,12 +45,14 @@ class Options:
     pixel_begin: int        # first pixel (row-major) of this launch
     sample_begin: int       # path_segment_kernel: first sample index of this launch
     sample_count: int       # path_segment_kernel: samples per pixel in this launch
+    path_count: int         # path_segment_kernel: paths in this launch
+    paths_per_thread: int   # path_segment_kernel: paths a thread
 
 
 @wp.struct
 class PathStates:
     """The state of n camera paths between two differentiable launches: each array is
-    (n,), thread i = (pixel_begin + i // sample_count, sample_begin + i % sample_count).
+    (n,), path i = (pixel_begin + i // sample_count, sample_begin + i % sample_count).
     The float arrays require grad: the adjoint of one launch's outputs is the next
     (earlier) launch's incoming adjoint. Field meanings: see `bounce`."""
     o: wp.array(dtype=wp.vec3)
@@ -305,55 +307,60 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
 def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: Media,
                         em: Emitters, cam: Camera, opt: Options, first: int,
                         s_in: PathStates, s_out: PathStates):
-    """Differentiable: GRAD_SEGMENT scattering events of one camera path a thread.
+    """Differentiable: GRAD_SEGMENT scattering events of `opt.paths_per_thread` camera paths
+    a thread (path i = tid * paths_per_thread + j < opt.path_count).
 
     first = 1: the paths start at the camera (s_in is not read); else they go on from
     s_in. Writes the state after the last event to s_out (alive = 0 once a path ends; its
     L is then final). Launched forward until no path is alive, then with adjoint=True in
     reverse order (warp_rte.differentiate), this is term (A) for paths of any depth.
-    One thread per sample, not one per pixel: the state between launches is per sample.
+    The loop over a thread's paths is dynamic, which the adjoint replays correctly: its
+    body carries nothing from one path to the next. Several paths a thread, because each
+    thread copies the launch's structs (several KB, twice in the adjoint) before it starts.
     """
-    tid = wp.tid()
-    if first == 1:
-        pixel = opt.pixel_begin + tid / opt.sample_count
-        o, d, rng = sample_start(cam, opt, pixel, opt.sample_begin + tid % opt.sample_count)
-        beta = wp.vec3(1.0)
-        L = wp.vec3(0.0)
-        medium = cam.medium
-        depth = int(0)
-        alive = int(1)
-        last_pos = detach_v(o)
-        last_pdf = float(0.0)
-        count_direct = int(1)
-        o_face = int(-1)
-    else:
-        o = s_in.o[tid]
-        d = s_in.d[tid]
-        beta = s_in.beta[tid]
-        L = s_in.L[tid]
-        medium = s_in.medium[tid]
-        depth = s_in.depth[tid]
-        alive = s_in.alive[tid]
-        last_pos = s_in.last_pos[tid]
-        last_pdf = s_in.last_pdf[tid]
-        count_direct = s_in.count_direct[tid]
-        o_face = s_in.o_face[tid]
-        rng = s_in.rng[tid]
-    for k in range(GRAD_SEGMENT):
-        if alive == 1:      # an ended path costs nothing more (structs are passed by value)
-            (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
-             v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-                geo, bsdfs, bsdfs_d, media, media_d, em, opt,
-                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
-    s_out.o[tid] = o
-    s_out.d[tid] = d
-    s_out.beta[tid] = beta
-    s_out.L[tid] = L
-    s_out.medium[tid] = medium
-    s_out.depth[tid] = depth
-    s_out.alive[tid] = alive
-    s_out.last_pos[tid] = last_pos
-    s_out.last_pdf[tid] = last_pdf
-    s_out.count_direct[tid] = count_direct
-    s_out.o_face[tid] = o_face
-    s_out.rng[tid] = rng
+    for j in range(opt.paths_per_thread):
+        i = wp.tid() * opt.paths_per_thread + j
+        if i < opt.path_count:
+            if first == 1:
+                pixel = opt.pixel_begin + i / opt.sample_count
+                o, d, rng = sample_start(cam, opt, pixel, opt.sample_begin + i % opt.sample_count)
+                beta = wp.vec3(1.0)
+                L = wp.vec3(0.0)
+                medium = cam.medium
+                depth = int(0)
+                alive = int(1)
+                last_pos = detach_v(o)
+                last_pdf = float(0.0)
+                count_direct = int(1)
+                o_face = int(-1)
+            else:
+                o = s_in.o[i]
+                d = s_in.d[i]
+                beta = s_in.beta[i]
+                L = s_in.L[i]
+                medium = s_in.medium[i]
+                depth = s_in.depth[i]
+                alive = s_in.alive[i]
+                last_pos = s_in.last_pos[i]
+                last_pdf = s_in.last_pdf[i]
+                count_direct = s_in.count_direct[i]
+                o_face = s_in.o_face[i]
+                rng = s_in.rng[i]
+            for k in range(GRAD_SEGMENT):
+                if alive == 1:      # an ended path costs nothing more (structs are passed by value)
+                    (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
+                     v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
+                        geo, bsdfs, bsdfs_d, media, media_d, em, opt,
+                        o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
+            s_out.o[i] = o
+            s_out.d[i] = d
+            s_out.beta[i] = beta
+            s_out.L[i] = L
+            s_out.medium[i] = medium
+            s_out.depth[i] = depth
+            s_out.alive[i] = alive
+            s_out.last_pos[i] = last_pos
+            s_out.last_pdf[i] = last_pdf
+            s_out.count_direct[i] = count_direct
+            s_out.o_face[i] = o_face
+            s_out.rng[i] = rng

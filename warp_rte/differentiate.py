@@ -5,7 +5,7 @@ Both run the same estimator, `kernels.volpath.path_segment_kernel`, in reverse m
 forward until every path has ended, then backward in reverse order, so that the gradient
 differentiates paths of the same depth as the render. Chunks of pixels are launched on a
 thread pool; each chunk writes its own
-gradient buffers (CPU atomics are plain `+=`, warp-notes.md), and the buffers are summed
+gradient buffers (CPU atomics are plain `+=`, docs/warp-notes.md), and the buffers are summed
 in chunk order, so a gradient is deterministic whatever the number of threads. The summed
 adjoints of the world-space arrays are then carried to the parameters by the backward
 pass of the scene-setup kernels, recorded on a `wp.Tape`.
@@ -33,10 +33,12 @@ from .scene import Scene
 from .upload import DeviceScene
 
 # Fields whose change moves a visibility discontinuity: their derivative has boundary terms
-# (B) and (C) of estimator.md besides the interior term.
+# (B) and (C) of docs/estimator.md besides the interior term.
 # Camera paths one chain of launches carries at most (pixels x samples): bounds the memory
 # of the stored path states, (segments + 1) x 152 bytes a path, whatever spp is.
 SAMPLES_PER_LAUNCH = 4096
+# Paths one thread of the path kernel follows (path_segment_kernel says why).
+PATHS_PER_THREAD = 64
 
 _GEOMETRIC = {"shape": ("translate", "rotate", "vertex_positions"),
               "sensor": ("translate", "rotate", "fov"),
@@ -127,6 +129,11 @@ def _struct_view(s, with_grads: bool):
     return out, grads
 
 
+def _threads(opt) -> int:
+    """Threads of a path_segment_kernel launch."""
+    return -(-opt.path_count // opt.paths_per_thread)
+
+
 _STATE_FLOATS = ("o", "d", "beta", "L", "last_pos", "last_pdf")
 
 
@@ -186,10 +193,12 @@ class Differentiator:
         state after launch k (states[0] is a placeholder: launch 0 starts at the camera)."""
         n = (p1 - p0) * count
         opt = make_options(self.scene, self.spp, self.seed, p0, s0, count)
+        opt.path_count = n
+        opt.paths_per_thread = PATHS_PER_THREAD
         states = [_path_states(1, self.device)]
         while True:
             out = _path_states(n, self.device)
-            wp.launch(path_segment_kernel, dim=n, device=self.device,
+            wp.launch(path_segment_kernel, dim=_threads(opt), device=self.device,
                       inputs=self._args(buf, opt, len(states) == 1, states[-1], out))
             states.append(out)
             if not out.alive.numpy().any():
@@ -205,7 +214,7 @@ class Differentiator:
         states[-1].L.grad.assign(adj_paths)
         for k in range(len(states) - 2, -1, -1):
             args = self._args(buf, opt, k == 0, states[k], states[k + 1])
-            wp.launch(path_segment_kernel, dim=len(states[-1].L), device=self.device,
+            wp.launch(path_segment_kernel, dim=_threads(opt), device=self.device,
                       inputs=args, adj_inputs=args, adjoint=True)
 
     def accumulate(self, p0: int, p1: int, adj_pixels: np.ndarray, buf: _Adjoints) -> None:
