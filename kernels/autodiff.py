@@ -1,6 +1,6 @@
 """Detaching values from the tape.
 
-Sampling is detached (estimator.md §3.1): sampled directions, distances and pdfs are
+Sampling is detached (docs/estimator.md §3.1): sampled directions, distances and pdfs are
 computed from values that carry no gradient, so that weights are f(π) / p with p constant.
 Warp has no stop-gradient builtin; these identity functions with an empty adjoint are one.
 """

@@ -1,4 +1,4 @@
-"""Boundary terms (B) and (C) of estimator.md: primal-only kernels, linear in velocities.
+"""Boundary terms (B) and (C) of docs/estimator.md: primal-only kernels, linear in velocities.
 
 Every boundary contribution is an RGB weight W (a primal Monte Carlo quantity: prefix
 throughput, BSDF or phase value, the jump ΔL from two side paths, 1/pdf) times a scalar ℓ
@@ -31,7 +31,7 @@ Terms
   from a mixture (`light_frac`): uniformly over all arcs, or uniformly over the parts of the
   arcs inside the bounding cones of the area emitters seen from y (where visibility jumps
   carry the most radiance). The density p(ω) of the mixture is exact, in the arc-length
-  measure dℓ(ω), so the line Jacobian sinθ/r of estimator.md is already in it. With N̂ the
+  measure dℓ(ω), so the line Jacobian sinθ/r of docs/estimator.md is already in it. With N̂ the
   unit normal of the plane (y, a, b) and p = a + t (b - a) the edge point in direction ω,
   r = |p - y|:
       W ℓ = β fs|cos| (or β fp) / p(ω) · [L(ω - εN̂) - L(ω + εN̂)] · N̂·(ṗ - ẏ) / r.
@@ -487,7 +487,7 @@ def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, edges:
                  medium: int, face: int, depth: int, y_dot: wp.vec3, include_static: int,
                  em_center: wp.array(dtype=wp.vec3), em_radius: wp.array(dtype=float),
                  stats: wp.array(dtype=int), rng: wp.uint32):
-    """Term (B) at the path vertex y (estimator.md §3.3), `edge_samples` edge samples.
+    """Term (B) at the path vertex y (docs/estimator.md §3.3), `edge_samples` edge samples.
 
     Forward mode: returns Σ W ℓ (RGB) for the velocities `vel` and ẏ = y_dot.
     Reverse mode: adds s ∂ℓ/∂(edge, light vertices) to g_vertices, s = adj·W, and returns

@@ -3,7 +3,7 @@
 For film position (x, y) in [0, W) x [0, H):
     d = normalize(f + (2x/W - 1) · k_x r + (1 - 2y/H) · k_y u)
 with f, r, u the camera's forward, right and up axes and k_x, k_y the tangents of the
-half field of view (../shared/refs/README.md). The frame is an array so that the camera's
+half field of view (tests/data/refs/README.md). The frame is an array so that the camera's
 pose and fov are differentiable.
 """
 import warp as wp

@@ -11,7 +11,7 @@ An edge is kept if it is a boundary edge (one face), or its two faces are not co
 with it the shading, jumps across it). Coplanar pairs, zero-length edges and the edges of
 null (index-matched) shapes are dropped: radiance is continuous across them.
 
-From a point y (estimator.md §3, item 3) an edge is a candidate if it is a boundary edge, a
+From a point y (docs/estimator.md §3, item 3) an edge is a candidate if it is a boundary edge, a
 silhouette (exactly one face faces y) or a crease with at least one face facing y (also with
 both faces away from y, unless the shape is opaque and one-sided: then it is hidden).
 """

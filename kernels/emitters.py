@@ -2,7 +2,7 @@
 
 Next-event estimation picks an emitter uniformly (as Mitsuba does), then a point on it:
 area emitters choose a triangle by area and a uniform point on it, parameterised by
-barycentrics, so the sample moves with the emitter (estimator.md (A)). The returned
+barycentrics, so the sample moves with the emitter (docs/estimator.md (A)). The returned
 weight is Le·G/p in the solid-angle sense, differentiable in the live emitter parameters;
 the returned pdf is for multiple importance sampling only, and live in the geometry
 (area_emitter_pdf explains why).

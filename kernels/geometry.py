@@ -1,9 +1,9 @@
 """Differentiable ray-triangle geometry from vertex arrays.
 
 `wp.mesh_query_ray` finds the hit triangle but gives no gradient to the mesh vertices
-(warp-notes.md). So the BVH is used only to pick the face; the distance, barycentrics and
+(docs/warp-notes.md). So the BVH is used only to pick the face; the distance, barycentrics and
 normals are then recomputed here from `Geometry.vertices`, which makes the hit point
-a differentiable function of the triangle (estimator.md (A): "hit points on moving
+a differentiable function of the triangle (docs/estimator.md (A): "hit points on moving
 surfaces move with π").
 """
 import warp as wp

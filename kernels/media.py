@@ -2,13 +2,13 @@
 
 Homogeneous media use closed-form exponential sampling; heterogeneous media (a dense
 density grid, trilinear, times `scale`) use delta tracking for free flight and ratio
-tracking for transmittance, with a constant majorant (estimator.md §3.5).
+tracking for transmittance, with a constant majorant (docs/estimator.md §3.5).
 
-Differentiation (warp-notes.md): the tracking loops are dynamic, so nothing that carries
+Differentiation (docs/warp-notes.md): the tracking loops are dynamic, so nothing that carries
 gradient may be carried from one iteration to the next. Every weight of the walk along one
 ray is therefore accumulated as a *sum of logarithms*; the caller takes `exp` of the sum.
 Inside the loop, a term may depend on the live medium arrays and on the live ray at a
-detached distance t (x = o + t d, the spatial form of estimator.md (A)), but not on a
+detached distance t (x = o + t d, the spatial form of docs/estimator.md (A)), but not on a
 loop-carried index: Warp's adjoint of a dynamic loop replays the body with such indices at
 their *updated* values (measured: the derivative of Σ g(prev) with prev = the previous
 iteration's index came out as Σ g(prev + 1)). So the distances to the crossed faces, which
@@ -117,7 +117,7 @@ def segment_log_weight(media: Media, media_d: Media, m: int, length: float, samp
                        collided: int):
     """log of the weight of one homogeneous segment of detached `length` (the motion of its
     ends is added by `walk`):
-      transmittance mode:        log T(π),  T = exp(-σt length)  (estimator.md (A): ∂T = -T Σt)
+      transmittance mode:        log T(π),  T = exp(-σt length)  (docs/estimator.md (A): ∂T = -T Σt)
       free flight, passed:       log T(π) - log P_d,  P_d = mean_c exp(-σt_c,d length)
       free flight, collided:     log T(π) - log p_d,  p_d = mean_c σt_c,d exp(-σt_c,d length)
         (spectral MIS over the channel that was used to sample; σs is applied by the caller)

@@ -11,12 +11,12 @@ DATA = Path(__file__).parent / "data"
 REFS = DATA / "refs"
 
 # Catches a kernel that writes an array after reading it, which breaks adjoints
-# (warp-notes.md).
+# (docs/warp-notes.md).
 wp.config.verify_autograd_array_access = True
 
 
 def ref(name: str) -> np.ndarray:
-    """A reference array from ../shared/refs (copied into tests/data/refs), (64, 64)."""
+    """A reference array from tests/data/refs (Mitsuba 3 renders and FD images), (64, 64)."""
     return np.load(REFS / f"{name}.npy").astype(np.float64)
 
 

@@ -1,6 +1,6 @@
-"""Boundary terms (B) and (C) of estimator.md: moving occluders, cameras, vertices, lights.
+"""Boundary terms (B) and (C) of docs/estimator.md: moving occluders, cameras, vertices, lights.
 
-References: the S3 finite-difference image of ../shared/refs (Mitsuba 3), and our own
+References: the S3 finite-difference image in tests/data/refs (Mitsuba 3), and our own
 central finite differences with common random numbers (the same seed on both sides, a
 small step) for everything else. Our standard errors are measured over independent
 seeds; the FD's likewise, over its own seeds. Tile statistics combine both.

@@ -1,4 +1,4 @@
-"""Interior derivatives (term (A) of estimator.md) against references and analytic cases."""
+"""Interior derivatives (term (A) of docs/estimator.md) against references and analytic cases."""
 import numpy as np
 import pytest
 

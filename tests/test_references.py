@@ -1,4 +1,4 @@
-"""Primal images against the independent renderer (Mitsuba 3, ../shared/refs).
+"""Primal images against the independent renderer (Mitsuba 3, tests/data/refs).
 
 Each scene is rendered as 16 independent batches (seeds 0..15) so that our own per-pixel
 standard error is measured, then compared with Mitsuba's image and its standard error:

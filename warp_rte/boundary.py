@@ -10,7 +10,7 @@ Both use the same samples for the same seed, so gradient(adjoint) = Î£ adjoint Â
 derivative_image holds to float rounding.
 
 Launches are row chunks (vertex terms) or sample chunks (camera edges) on a thread pool,
-each chunk with its own output buffers, summed in chunk order (warp-notes.md: CPU atomics
+each chunk with its own output buffers, summed in chunk order (docs/warp-notes.md: CPU atomics
 are plain +=), so results do not depend on the number of threads.
 """
 from __future__ import annotations

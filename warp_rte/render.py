@@ -1,6 +1,6 @@
 """Rendering: the forward image, launched as row chunks on a thread pool.
 
-A Warp CPU launch runs on one thread (warp-notes.md), so the film is cut into chunks of
+A Warp CPU launch runs on one thread (docs/warp-notes.md), so the film is cut into chunks of
 `CHUNK_ROWS` rows, each launched from a worker thread. The chunking does not depend on
 the number of threads and every sample's random numbers depend only on (seed, pixel,
 sample index), so an image is bit-identical whatever `threads` is.

@@ -3,8 +3,8 @@
 `DeviceScene` holds one scene on one device. Its *leaves* (`leaf(name)` for each
 "<id>.<field>") are the arrays that gradients flow to; `place()` runs the
 scene-setup kernels that turn them into the world-space arrays of `kernels.geometry`,
-`kernels.camera`, `kernels.emitters`, `kernels.media` and `kernels.bsdf` (estimator.md §2,
-data flow in architecture.md §2). Record `place()` on a `wp.Tape` to differentiate poses.
+`kernels.camera`, `kernels.emitters`, `kernels.media` and `kernels.bsdf` (docs/estimator.md §2,
+data flow in docs/architecture.md §2). Record `place()` on a `wp.Tape` to differentiate poses.
 """
 from __future__ import annotations
 
