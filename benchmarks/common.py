@@ -10,7 +10,9 @@ import importlib.util
 import multiprocessing
 import os
 import resource
+import subprocess
 import sys
+import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -33,6 +35,12 @@ def _load_stdlib_profile() -> None:
 
 
 _load_stdlib_profile()
+
+# Mitsuba's llvm_ad_rgb variant needs LLVM 19 (LLVM 15 aborts its volpath); Debian's
+# libllvm19 puts it here. An explicit DRJIT_LIBLLVM_PATH wins.
+LLVM19 = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
+if os.path.exists(LLVM19):
+    os.environ.setdefault("DRJIT_LIBLLVM_PATH", LLVM19)
 EXAMPLE = REPO / "examples" / "scenes" / "fog_spot.xml"
 
 # Fields that move geometry (a visibility discontinuity) or a medium's grid: left out of the
@@ -45,24 +53,60 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # Linux: KiB
 
 
-def isolated(fn, *args):
+def isolated(fn, *args, package: Path | None = None):
     """fn(*args) in a fresh process: clean peak memory, and a crash (Dr.Jit's LLVM backend
-    can abort the process) raises BrokenProcessPool here instead of ending the benchmark."""
+    can abort the process) raises BrokenProcessPool here instead of ending the benchmark.
+    package: a folder holding another warp_rte (`baseline_package`), imported instead of
+    this checkout's."""
     with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return pool.submit(fn, *args).result()
+        return pool.submit(_call_with_package, package, fn, *args).result()
+
+
+def _call_with_package(package: Path | None, fn, *args):
+    if package is not None:
+        sys.path.insert(0, str(package))
+    return fn(*args)
+
+
+def baseline_package(rev: str) -> Path:
+    """warp-rte as of commit `rev`, installed into a folder of its own, so that a benchmark
+    times the old and the new code in one run (on one machine, in one load).
+
+    A `git worktree` of `rev` is made under the system's temporary folder and installed
+    there with `pip install --no-deps --target` (the package maps kernels/ and optim/ into
+    warp_rte, so the source folder itself is not importable). Both are reused by later runs.
+    """
+    sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", rev], capture_output=True,
+                         text=True, check=True).stdout.strip()
+    root = Path(tempfile.gettempdir()) / f"warp-rte-baseline-{sha}"
+    pkg = root / "pkg"
+    if not (pkg / "warp_rte").is_dir():
+        if not (root / "src").is_dir():
+            subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(root / "src"), sha],
+                           check=True, capture_output=True)
+        subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(pkg),
+                        str(root / "src")], check=True)
+    return pkg
+
+
+def commit_label(rev: str = "HEAD") -> str:
+    """The short hash of `rev`, with "+changes" when the work tree differs from HEAD."""
+    try:
+        sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", rev], capture_output=True,
+                             text=True, check=True).stdout.strip()
+        dirty = rev == "HEAD" and subprocess.run(["git", "-C", str(REPO), "diff", "--quiet", "HEAD"]).returncode
+        return sha + ("+changes" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 
 def scene_files(folder: Path | None) -> list[Path]:
-    """The *.xml files of the folder (or of the default one), then the bundled example.
-
-    The default folder is `../shared/refs` next to the repository, else `tests/data/refs`.
-    """
+    """The *.xml files of the folder (default: tests/data/refs), then the bundled example."""
     if folder is None:
-        candidates = [REPO.parent / "shared" / "refs", REPO / "tests" / "data" / "refs"]
-        folder = next((c for c in candidates if c.is_dir()), None)
-    elif not folder.is_dir():
+        folder = REPO / "tests" / "data" / "refs"
+    if not folder.is_dir():
         sys.exit(f"{folder}: no such folder")
-    found = sorted(folder.glob("*.xml")) if folder is not None else []
+    found = sorted(folder.glob("*.xml"))
     return found + [EXAMPLE]
 
 

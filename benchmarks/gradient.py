@@ -1,9 +1,9 @@
 """Gradient speed and memory of warp-rte on the reference scenes, beside Mitsuba 3's `prbvolpath`.
 
-    python benchmarks/gradient.py [FOLDER] [--spp 64] [--repeat 3] [--threads T]
+    python benchmarks/gradient.py [FOLDER] [--spp 64] [--repeat 3] [--threads T] [--against REV]
 
-Scenes: every `*.xml` in FOLDER (default `../shared/refs` next to the repository, else
-`tests/data/refs`), then the bundled `examples/scenes/fog_spot.xml`, each at its own
+Scenes: every `*.xml` in FOLDER (default `tests/data/refs`), then the bundled
+`examples/scenes/fog_spot.xml`, each at its own
 resolution with `--spp` samples per pixel and seed 0.
 
 Per scene, in a fresh process (so the peak memory is that scene's own): warm-up renders (the
@@ -32,6 +32,11 @@ brackets, the process CPU seconds (all threads; the least over the repeats): the
 which competition for the cores barely changes. "gradient CPU/wall" is the best CPU time over
 wall time of our gradient (the number of cores it kept busy; the thread count on an idle
 machine). Dr.Jit's worker threads may spin while they wait, which counts as Mitsuba's CPU.
+
+`--against REV` also times warp-rte at commit REV in the same run (`common.baseline_package`)
+and gives its gradient time and the speed-up REV / this checkout, of the gradient alone.
+Mitsuba's `llvm_ad_rgb` needs LLVM 19 (`apt-get install libllvm19`; common.py points
+DRJIT_LIBLLVM_PATH at it).
 """
 from __future__ import annotations
 
@@ -44,8 +49,8 @@ import xml.etree.ElementTree as ET
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from common import (have_mitsuba, isolated, markdown_table, peak_rss_mib, quiet_warp,
-                    representative_params, scene_files, threads_label)
+from common import (baseline_package, commit_label, have_mitsuba, isolated, markdown_table, peak_rss_mib,
+                    quiet_warp, representative_params, scene_files, threads_label)
 
 LUMINANCE = (0.212671, 0.715160, 0.072169)   # Mitsuba's linear-sRGB luminance weights
 MITSUBA_VARIANT = "llvm_ad_rgb"              # an AD variant is needed; scalar_rgb has no AD
@@ -174,9 +179,12 @@ def main() -> None:
     p.add_argument("--spp", type=int, default=64, help="samples per pixel (default 64)")
     p.add_argument("--repeat", type=int, default=3, help="timed runs per scene, the best counts (default 3)")
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: each renderer's own)")
+    p.add_argument("--against", metavar="REV", default=None,
+                   help="also time warp-rte at this git commit, in the same run")
     args = p.parse_args()
 
     use_mitsuba = have_mitsuba()
+    old_pkg = baseline_package(args.against) if args.against else None
     rows = []
     for xml in scene_files(args.folder):
         print(f"{xml.name}: warp-rte ...", file=sys.stderr, flush=True)
@@ -205,18 +213,25 @@ def main() -> None:
         n_params = f"{len(ours['names'])} ({ours['scalars']})"
         if n_mi is not None:
             n_params += f"; Mitsuba {n_mi}"
-        rows.append([xml.stem, str(ours["pixels"]), str(args.spp), n_params,
-                     f"{ours['render']:.3f}", f"{ours['gradient']:.3f}", f"{total:.3f} ({ours['cpu']:.2f})",
-                     f"{total / ours['render']:.1f}",
-                     f"{samples / ours['render']:.2f} / {samples / ours['gradient']:.3f}",
-                     f"{ours['cpu_per_wall']:.2f}", f"{ours['rss']:.0f}", mitsuba, ratio])
+        row = [xml.stem, str(ours["pixels"]), str(args.spp), n_params,
+               f"{ours['render']:.3f}", f"{ours['gradient']:.3f}", f"{total:.3f} ({ours['cpu']:.2f})",
+               f"{total / ours['render']:.1f}",
+               f"{samples / ours['render']:.2f} / {samples / ours['gradient']:.3f}",
+               f"{ours['cpu_per_wall']:.2f}", f"{ours['rss']:.0f}", mitsuba, ratio]
+        if old_pkg is not None:
+            print(f"{xml.name}: warp-rte at {args.against} ...", file=sys.stderr, flush=True)
+            old = isolated(bench_ours, str(xml), args.spp, args.repeat, args.threads, package=old_pkg)
+            row += [f"{old['gradient']:.3f}", f"{old['gradient'] / ours['gradient']:.2f}"]
+        rows.append(row)
 
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(f"spp {args.spp}, best of {args.repeat} after a warm-up, threads: {threads_label(args.threads)}, "
+    print(f"commit {commit_label()}, spp {args.spp}, best of {args.repeat} after a warm-up, threads: {threads_label(args.threads)}, "
           f"boundary=False, Mitsuba: {MITSUBA_VARIANT} prbvolpath; load average at the end: {load}\n")
     header = ["scene", "pixels", "spp", "params (scalars)", "render s", "gradient s",
               "render+gradient s (CPU s)", "(render+gradient)/render", "Msamples/s render / gradient",
               "gradient CPU/wall", "peak RSS MiB", "Mitsuba fwd+bwd s (CPU s)", "ours/Mitsuba wall (CPU)"]
+    if old_pkg is not None:
+        header += [f"gradient s at {commit_label(args.against)}", f"gradient speed-up vs {commit_label(args.against)}"]
     print(markdown_table(header, rows))
 
 
