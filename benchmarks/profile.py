@@ -73,13 +73,13 @@ def flight_kernel(geo: Geometry, media: Media, em: Emitters, cam: Camera, opt: O
                   out: wp.array(dtype=wp.vec3)):
     tid = wp.tid()
     o, d, rng = sample_start(cam, opt, opt.pixel_begin + tid / opt.spp, tid % opt.spp)
-    outcome, face, t, medium, logw, rng = walk(geo, media, media, o, d, cam.medium, -1, 1.0e30, 1, rng,
+    outcome, face, t, medium, logw, rng = walk(geo, media, o, d, cam.medium, -1, 1.0e30, 1, rng,
                                                opt.walk_log, -1)
     r = logw
     if nee == 1 and t < 1.0e29:
         x = o + t * d
         wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
-        T, rng = transmittance(geo, media, media, x, wl, dist, medium, face, rng, opt.walk_log, -1)
+        T, rng = transmittance(geo, media, x, wl, dist, medium, face, rng, opt.walk_log, -1)
         r = r + wp.cw_mul(T, le_w)
     out[tid] = r
 

@@ -408,7 +408,7 @@ def nee_share(geo: Geometry, media: Media, em: Emitters, y: wp.vec3, w: wp.vec3,
 
     Returns (value RGB, light face or -1, light point, distance to it, barycentrics b1, b2,
     rng)."""
-    outcome, face, t, m, logw, rng = walk(geo, media, media, y, w, medium, o_face, 1.0e30, 0, rng)
+    outcome, face, t, m, logw, rng = walk(geo, media, y, w, medium, o_face, 1.0e30, 0, rng)
     value = wp.vec3(0.0)
     lface = int(-1)
     xl = y
@@ -445,7 +445,7 @@ def lins_estimate(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
     phase-sampled side path, exactly as `bounce` scatters at a medium vertex at `depth`."""
     ptype = media.phase_type[medium]
     g = media.g[medium]
-    L, rng = medium_nee(geo, media, media, em, x, wi_view, medium, rng)
+    L, rng = medium_nee(geo, media, em, x, wi_view, medium, rng)
     u = wp.vec2(wp.randf(rng), wp.randf(rng))
     wo = phase_sample(ptype, g, wi_view, u)
     pdf = phase_eval(ptype, g, wi_view, wo)
@@ -756,7 +756,7 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
             moving_prev = moving
             (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
              v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-                geo, bsdfs, bsdfs, media, media, em, opt,
+                geo, bsdfs, media, em, opt,
                 o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
             if v_kind == VERTEX_NONE:
                 alive = 0

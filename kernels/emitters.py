@@ -89,7 +89,7 @@ def area_emitter_pdf(geo: Geometry, em: Emitters, e: int, face: int, x_prev: wp.
     return p_area * d2 / wp.max(cos_y, 1.0e-12)
 
 
-@wp.func
+@wp.func(inline=True)
 def sample_emitter(geo: Geometry, em: Emitters, x: wp.vec3, rng: wp.uint32):
     """Next-event estimation from the point x (live).
 

@@ -113,7 +113,7 @@ WALK_REACHED = wp.constant(3)    # reached t_max unblocked (transmittance mode)
 
 
 @wp.func
-def segment_log_weight(media: Media, media_d: Media, m: int, length: float, sampled: int,
+def segment_log_weight(media: Media, m: int, length: float, sampled: int,
                        collided: int):
     """log of the weight of one homogeneous segment of detached `length` (the motion of its
     ends is added by `walk`):
@@ -127,7 +127,7 @@ def segment_log_weight(media: Media, media_d: Media, m: int, length: float, samp
     x = wp.vec3(0.0)                         # a homogeneous σt does not depend on position
     logw = -sigma_t_at(media, m, x) * length
     if sampled == 1:
-        sig_d = sigma_t_at(media_d, m, x)
+        sig_d = detach_v(sigma_t_at(media, m, x))
         tr_d = wp.vec3(wp.exp(-sig_d[0] * length), wp.exp(-sig_d[1] * length), wp.exp(-sig_d[2] * length))
         if collided == 1:
             tr_d = wp.cw_mul(tr_d, sig_d)
@@ -154,8 +154,8 @@ def boundary_log_weight(geo: Geometry, face: int, o: wp.vec3, d: wp.vec3, t_d: f
     return jump * (face_distance(geo, face, o, d) - t_d)
 
 
-@wp.func
-def walk_loop(geo: Geometry, media: Media, media_d: Media,
+@wp.func(inline=True)
+def walk_loop(geo: Geometry, media: Media,
          o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
          rng: wp.uint32):
     """The dynamic loop of `walk` (t_max detached: walk differentiates the end): its
@@ -190,7 +190,7 @@ def walk_loop(geo: Geometry, media: Media, media_d: Media,
                 collided = int(0)
                 if sampled == 1:
                     # sample a distance with one RGB channel chosen uniformly
-                    sig_d = sigma_t_at(media_d, medium, o_d)
+                    sig_d = detach_v(sigma_t_at(media, medium, o_d))
                     uc = wp.randf(rng)
                     c = wp.min(int(uc * 3.0), 2)
                     u = wp.randf(rng)
@@ -200,12 +200,12 @@ def walk_loop(geo: Geometry, media: Media, media_d: Media,
                         t_out = t_cur + s
                         outcome = WALK_MEDIUM
                 if collided == 1:
-                    logw = logw + segment_log_weight(media, media_d, medium, t_out - t_cur, 1, 1)
+                    logw = logw + segment_log_weight(media, medium, t_out - t_cur, 1, 1)
                 elif face >= 0 or sampled == 0:
-                    logw = logw + segment_log_weight(media, media_d, medium, t_end - t_cur, sampled, 0)
+                    logw = logw + segment_log_weight(media, medium, t_end - t_cur, sampled, 0)
             else:
                 # delta tracking (sampled) / ratio tracking (transmittance) with majorant μ
-                mu = wp.max(media_d.majorant[medium], 1.0e-30)
+                mu = wp.max(media.majorant[medium], 1.0e-30)
                 t = t_cur
                 tracking = int(1)
                 while tracking == 1:
@@ -216,7 +216,7 @@ def walk_loop(geo: Geometry, media: Media, media_d: Media,
                         x_d = o_d + t * d_d
                         x = o + t * d
                         sig = sigma_t_at(media, medium, x)
-                        sig_d = sigma_t_at(media_d, medium, x_d)
+                        sig_d = detach_v(sigma_t_at(media, medium, x_d))
                         if sampled == 0:
                             # ratio tracking: T *= 1 - σt/μ
                             f_d = 1.0 - mean3(sig_d) / mu
@@ -250,7 +250,7 @@ def walk_loop(geo: Geometry, media: Media, media_d: Media,
                 # cross the index-matched interface
                 m_next = medium_after(geo, face, d_d, medium)
                 x_c = o_d + t_hit * d_d
-                jump = medium_sigma(media_d, m_next, x_c) - medium_sigma(media_d, medium, x_c)
+                jump = detach_v(medium_sigma(media, m_next, x_c) - medium_sigma(media, medium, x_c))
                 if n_cross < MAX_LIVE_CROSSINGS:
                     c_face[n_cross] = face
                     c_t[n_cross] = t_hit
@@ -264,8 +264,8 @@ def walk_loop(geo: Geometry, media: Media, media_d: Media,
     return outcome, face_out, t_out, medium, logw, rng, c_face, c_t, c_jump
 
 
-@wp.func
-def walk(geo: Geometry, media: Media, media_d: Media,
+@wp.func(inline=True)
+def walk(geo: Geometry, media: Media,
          o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
          rng: wp.uint32):
     """Follow the ray o + t d from t = 0 through index-matched (null) interfaces.
@@ -280,14 +280,14 @@ def walk(geo: Geometry, media: Media, media_d: Media,
     log weight (RGB, differentiable), rng).
     """
     outcome, face_out, t_out, medium, logw, rng, c_face, c_t, c_jump = walk_loop(
-        geo, media, media_d, o, d, medium, start_face, detach_f(t_max), sampled, rng)
+        geo, media, o, d, medium, start_face, detach_f(t_max), sampled, rng)
     o_d = detach_v(o)
     d_d = detach_v(d)
     # ---------------- motion of the segment ends (see the module docstring), outside the loop
     for j in range(MAX_LIVE_CROSSINGS):
         logw = logw + boundary_log_weight(geo, c_face[j], o, d, c_t[j], c_jump[j])
     if medium >= 0:
-        sig_end = medium_sigma(media_d, medium, o_d + t_out * d_d)
+        sig_end = detach_v(medium_sigma(media, medium, o_d + t_out * d_d))
         if outcome == WALK_SURFACE and face_out >= 0:
             logw = logw - sig_end * (face_distance(geo, face_out, o, d) - t_out)   # the end is a surface
         elif outcome == WALK_REACHED:

@@ -3,7 +3,7 @@
 Structure follows Mitsuba 3's `volpath` (depth counting, Russian roulette, next-event
 estimation with power-heuristic MIS at surfaces and in media), written so that `wp.Tape`
 can differentiate it (docs/warp-notes.md, docs/estimator.md §3):
-- every sampling decision uses detached values (the `*_d` structs, `detach_*`), and every
+- every sampling decision uses detached values (`detach_*` of the live ones), and every
   weight is f(π) / p_detached: its derivative is term (A);
 - hit points, normals and distances are recomputed from the live vertex arrays;
 - `bounce` holds one scattering event. The forward-only render kernel runs it in a
@@ -69,12 +69,12 @@ class PathStates:
     rng: wp.array(dtype=wp.uint32)
 
 
-@wp.func
-def transmittance(geo: Geometry, media: Media, media_d: Media, x: wp.vec3, w: wp.vec3,
+@wp.func(inline=True)
+def transmittance(geo: Geometry, media: Media, x: wp.vec3, w: wp.vec3,
                   dist: float, medium: int, x_face: int, rng: wp.uint32):
     """Transmittance from x (on triangle x_face, or -1) along w over `dist`, through null
     interfaces: (T (RGB), rng)."""
-    outcome, face, t, m, logw, rng = walk(geo, media, media_d, x, w, medium, x_face,
+    outcome, face, t, m, logw, rng = walk(geo, media, x, w, medium, x_face,
                                           dist * (1.0 - 1.0e-5), 0, rng)
     T = wp.vec3(0.0)
     if outcome == WALK_REACHED:
@@ -82,8 +82,8 @@ def transmittance(geo: Geometry, media: Media, media_d: Media, x: wp.vec3, w: wp
     return T, rng
 
 
-@wp.func
-def medium_nee(geo: Geometry, media: Media, media_d: Media, em: Emitters, x: wp.vec3,
+@wp.func(inline=True)
+def medium_nee(geo: Geometry, media: Media, em: Emitters, x: wp.vec3,
                wi_view: wp.vec3, medium: int, rng: wp.uint32):
     """Next-event estimation at a medium vertex x: fp · Le G / p · T · w_mis (RGB, the
     throughput's to multiply; 0 where the medium does not sample emitters). The MIS weight
@@ -92,7 +92,7 @@ def medium_nee(geo: Geometry, media: Media, media_d: Media, em: Emitters, x: wp.
     if media.sample_emitters[medium] == 1:
         wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
         if le_w[0] + le_w[1] + le_w[2] > 0.0:
-            T, rng = transmittance(geo, media, media_d, x, wl, dist, medium, -1, rng)
+            T, rng = transmittance(geo, media, x, wl, dist, medium, -1, rng)
             fp = phase_eval(media.phase_type[medium], media.g[medium], wi_view, wl)
             mis = float(1.0)
             if pdf_l > 0.0:
@@ -102,7 +102,7 @@ def medium_nee(geo: Geometry, media: Media, media_d: Media, em: Emitters, x: wp.
 
 
 @wp.func
-def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: Media,
+def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
            em: Emitters, opt: Options,
            o: wp.vec3, d: wp.vec3, beta: wp.vec3, L: wp.vec3, medium: int, depth: int,
            alive: int, last_pos: wp.vec3, last_pdf: float, count_direct: int, o_face: int,
@@ -139,7 +139,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
                VERTEX_NONE, o, beta, medium, -1, depth
 
     # ---------------- free flight to the next event (through null interfaces)
-    outcome, face, t_d, medium, logw, rng = walk(geo, media, media_d, o, d, medium, o_face,
+    outcome, face, t_d, medium, logw, rng = walk(geo, media, o, d, medium, o_face,
                                                  1.0e30, 1, rng)
     beta = wp.cw_mul(beta, wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2])))
     wi_view = -d                                   # toward the previous vertex
@@ -170,9 +170,9 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
             return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
                    VERTEX_MEDIUM, x, beta, medium, -1, depth - 1
         g = media.g[medium]
-        g_d = media_d.g[medium]
+        g_d = detach_f(g)
         ptype = media.phase_type[medium]
-        nee, rng = medium_nee(geo, media, media_d, em, x, wi_view, medium, rng)
+        nee, rng = medium_nee(geo, media, em, x, wi_view, medium, rng)
         L = L + wp.cw_mul(beta, nee)
         # ---------------- phase sampling: weight fp(π) / fp_detached
         u = wp.vec2(wp.randf(rng), wp.randf(rng))
@@ -218,7 +218,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
         wl_loc = to_local(frame, wl)
         f = bsdf_eval(bsdfs, b, wi_loc, wl_loc)
         if le_w[0] + le_w[1] + le_w[2] > 0.0 and f[0] + f[1] + f[2] > 0.0:
-            T, rng = transmittance(geo, media, media_d, x, wl, dist,
+            T, rng = transmittance(geo, media, x, wl, dist,
                                    medium_after(geo, face, detach_v(wl), medium), face, rng)
             mis = float(1.0)
             if pdf_l > 0.0:
@@ -228,7 +228,9 @@ def bounce(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: M
     # ---------------- BSDF sampling: weight f(π)|cos| / p_detached
     u_lobe = wp.randf(rng)
     u = wp.vec2(wp.randf(rng), wp.randf(rng))
-    bs = bsdf_sample(bsdfs_d, b, wi_loc_d, u_lobe, u)
+    bs = bsdf_sample(bsdfs, b, wi_loc_d, u_lobe, u)
+    bs.wo = detach_v(bs.wo)
+    bs.pdf = detach_f(bs.pdf)
     if bs.pdf <= 0.0:
         alive = 0
         return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
@@ -281,7 +283,7 @@ def radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Optio
     while alive == 1:
         (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
          v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-            geo, bsdfs, bsdfs, media, media, em, opt,
+            geo, bsdfs, media, em, opt,
             o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
     return L, rng
 
@@ -304,7 +306,7 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
 
 
 @wp.kernel
-def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Media, media_d: Media,
+def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, media: Media,
                         em: Emitters, cam: Camera, opt: Options, first: int,
                         s_in: PathStates, s_out: PathStates):
     """Differentiable: GRAD_SEGMENT scattering events of `opt.paths_per_thread` camera paths
@@ -350,7 +352,7 @@ def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, bsdfs_d: BSDFs, media: Medi
                 if alive == 1:      # an ended path costs nothing more (structs are passed by value)
                     (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
                      v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-                        geo, bsdfs, bsdfs_d, media, media_d, em, opt,
+                        geo, bsdfs, media, em, opt,
                         o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
             s_out.o[i] = o
             s_out.d[i] = d

@@ -106,13 +106,11 @@ def _is_float_array(v) -> bool:
     return isinstance(v, wp.array) and getattr(v.dtype, "_wp_scalar_type_", v.dtype) == wp.float32
 
 
-def _struct_view(s, with_grads: bool):
-    """A struct of the same type whose float arrays are views of the same data.
-
-    With `with_grads`, every view of an array that requires grad gets its own zeroed
-    gradient buffer: Warp's adjoint of a struct argument accumulates into the `.grad` of
-    the struct's own arrays, so one view per chunk is one gradient buffer per chunk.
-    Without, the views carry no gradient at all: a detached copy.
+def _struct_view(s):
+    """A struct of the same type whose float arrays are views of the same data, each view
+    of an array that requires grad with its own zeroed gradient buffer: Warp's adjoint of a
+    struct argument accumulates into the `.grad` of the struct's own arrays, so one view
+    per chunk is one gradient buffer per chunk.
     Returns (struct, {field: (live array, its gradient buffer)}).
     """
     out = s._cls()
@@ -121,7 +119,7 @@ def _struct_view(s, with_grads: bool):
         v = getattr(s, name)
         if _is_float_array(v):
             view = wp.array(ptr=v.ptr, dtype=v.dtype, shape=v.shape, device=v.device)
-            if with_grads and v.requires_grad:
+            if v.requires_grad:
                 view.grad = wp.zeros(v.shape, dtype=v.dtype, device=v.device)
                 grads[name] = (v, view.grad)
             v = view
@@ -150,7 +148,7 @@ class _Adjoints:
     """One chunk's copies of the path kernel's live inputs, each with its own gradients."""
 
     def __init__(self, ds: DeviceScene):
-        made = [_struct_view(s, True) for s in (ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera)]
+        made = [_struct_view(s) for s in (ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera)]
         self.structs = [m[0] for m in made]
         self._grads = [g for m in made for g in m[1].values()]
 
@@ -183,9 +181,6 @@ class Differentiator:
         self.seed = seed
         self.W, self.H = int(cam.width), int(cam.height)
         self.threads = default_threads() if threads is None else int(threads)
-        # detached copies of the BSDFs and media, for sampling (no gradient flows into them)
-        self.bsdfs_d = _struct_view(self.ds.bsdfs, False)[0]
-        self.media_d = _struct_view(self.ds.media, False)[0]
 
     def trace(self, p0: int, p1: int, s0: int, count: int, buf: _Adjoints) -> list:
         """Forward launches of the path kernel for pixels [p0, p1), samples [s0, s0 + count)
@@ -229,7 +224,7 @@ class Differentiator:
     def _args(self, buf: _Adjoints, opt, first: bool, s_in, s_out) -> list:
         g, b, m, e, c = buf.structs
         # struct adjoints go to the .grad of the structs' own arrays (see _struct_view)
-        return [g, b, self.bsdfs_d, m, self.media_d, e, c, opt, int(first), s_in, s_out]
+        return [g, b, m, e, c, opt, int(first), s_in, s_out]
 
     def leaf_gradients(self, live_adjoints: dict[int, np.ndarray]) -> dict[str, np.ndarray | float]:
         """Carry adjoints of the live arrays (by id) to the parameters, through the tape."""
