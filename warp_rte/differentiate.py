@@ -135,22 +135,42 @@ def _threads(opt) -> int:
 _STATE_FLOATS = ("o", "d", "beta", "L", "last_pos", "last_pdf")
 
 
-def _path_states(n: int, device: str) -> PathStates:
-    """Path states of n paths; the float arrays require grad (see PathStates)."""
+def _path_states(n: int, device: str) -> tuple[PathStates, wp.array]:
+    """Path states of n paths, and one float array that holds the gradients of all their
+    float fields (see PathStates), so that one call zeroes them."""
     st = PathStates()
-    for name, dtype in PathStates.vars.items():
-        dt = dtype.type.dtype
-        setattr(st, name, wp.zeros(n, dtype=dt, device=device, requires_grad=name in _STATE_FLOATS))
-    return st
+    sizes = {name: wp.types.type_size(PathStates.vars[name].type.dtype) for name in _STATE_FLOATS}
+    grads = wp.zeros(n * sum(sizes.values()), dtype=float, device=device)
+    offset = 0
+    for name, var in PathStates.vars.items():
+        a = wp.zeros(n, dtype=var.type.dtype, device=device)
+        if name in sizes:
+            a.grad = wp.array(ptr=grads.ptr + 4 * offset, dtype=var.type.dtype, shape=n, device=device)
+            offset += n * sizes[name]
+        setattr(st, name, a)
+    return st, grads
 
 
 class _Adjoints:
-    """One chunk's copies of the path kernel's live inputs, each with its own gradients."""
+    """One worker's copies of the path kernel's live inputs, each with its own gradients,
+    and its path states and recorded launches, kept from one chain of launches to the next
+    (allocating twelve arrays cost 0.27 ms, ten launches' worth, each time)."""
 
     def __init__(self, ds: DeviceScene):
         made = [_struct_view(s) for s in (ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera)]
         self.structs = [m[0] for m in made]
         self._grads = [g for m in made for g in m[1].values()]
+        self._states: dict[tuple[int, int], tuple[PathStates, wp.array]] = {}
+        self.launches: dict[tuple[int, int, bool], wp.Launch] = {}   # see Differentiator._launch
+
+    def states(self, k: int, n: int) -> PathStates:
+        """The k-th path states of a chain of n paths (its contents are the last chain's)."""
+        if (k, n) not in self._states:
+            self._states[k, n] = _path_states(n, self.structs[0].vertices.device)
+        return self._states[k, n][0]
+
+    def zero_state_grads(self, k: int, n: int) -> None:
+        self._states[k, n][1].zero_()
 
     def zero(self) -> None:
         for _, g in self._grads:
@@ -190,27 +210,23 @@ class Differentiator:
         opt = make_options(self.scene, self.spp, self.seed, p0, s0, count)
         opt.path_count = n
         opt.paths_per_thread = PATHS_PER_THREAD
-        states = [_path_states(1, self.device)]
+        states = [buf.states(0, 1)]           # a placeholder: launch 0 starts at the camera
         while True:
-            out = _path_states(n, self.device)
-            wp.launch(path_segment_kernel, dim=_threads(opt), device=self.device,
-                      inputs=self._args(buf, opt, len(states) == 1, states[-1], out))
-            states.append(out)
-            if not out.alive.numpy().any():
+            self._launch(buf, opt, len(states) - 1, n, adjoint=False)
+            states.append(buf.states(len(states), n))
+            if not states[-1].alive.numpy().any():
                 return opt, states
 
     def backprop(self, opt, states: list, adj_paths: np.ndarray, buf: _Adjoints) -> None:
         """Add ∂(Σ adj_paths · L)/∂(live arrays) into `buf`'s gradients: the adjoint
         launches of `trace`'s chain, last first. adj_paths: (paths, 3) adjoint of each
         path's radiance (the pixel's adjoint / spp)."""
-        for st in states:
-            for name in _STATE_FLOATS:
-                getattr(st, name).grad.zero_()
+        n = len(states[-1].L)
+        for k in range(1, len(states)):       # states[0], the placeholder, is never read
+            buf.zero_state_grads(k, n)
         states[-1].L.grad.assign(adj_paths)
         for k in range(len(states) - 2, -1, -1):
-            args = self._args(buf, opt, k == 0, states[k], states[k + 1])
-            wp.launch(path_segment_kernel, dim=_threads(opt), device=self.device,
-                      inputs=args, adj_inputs=args, adjoint=True)
+            self._launch(buf, opt, k, n, adjoint=True)
 
     def accumulate(self, p0: int, p1: int, adj_pixels: np.ndarray, buf: _Adjoints) -> None:
         """Add ∂(Σ adj_pixels · I)/∂(live arrays) over pixels [p0, p1) into `buf`'s
@@ -221,10 +237,24 @@ class Differentiator:
             opt, states = self.trace(p0, p1, s0, c, buf)
             self.backprop(opt, states, np.repeat(adj_pixels / self.spp, c, axis=0), buf)
 
-    def _args(self, buf: _Adjoints, opt, first: bool, s_in, s_out) -> list:
-        g, b, m, e, c = buf.structs
-        # struct adjoints go to the .grad of the structs' own arrays (see _struct_view)
-        return [g, b, m, e, c, opt, int(first), s_in, s_out]
+    def _launch(self, buf: _Adjoints, opt, k: int, n: int, adjoint: bool) -> None:
+        """Launch k of a chain of n paths (forward, or its adjoint), from buf's states.
+
+        The launch is recorded once per (k, n, adjoint) in `buf` and launched again with
+        new options: packing the arguments costs more than a short launch runs."""
+        key = (k, n, adjoint)
+        cmd = buf.launches.get(key)
+        if cmd is None:
+            g, b, m, e, c = buf.structs
+            s_in = buf.states(0, 1) if k == 0 else buf.states(k, n)
+            # struct adjoints go to the .grad of the structs' own arrays (see _struct_view)
+            args = [g, b, m, e, c, opt, int(k == 0), s_in, buf.states(k + 1, n)]
+            cmd = wp.launch(path_segment_kernel, dim=_threads(opt), device=self.device, inputs=args,
+                            adj_inputs=args if adjoint else [], adjoint=adjoint, record_cmd=True)
+            buf.launches[key] = cmd
+        else:
+            cmd.set_param_by_name("opt", opt)
+        cmd.launch()
 
     def leaf_gradients(self, live_adjoints: dict[int, np.ndarray]) -> dict[str, np.ndarray | float]:
         """Carry adjoints of the live arrays (by id) to the parameters, through the tape."""
@@ -337,13 +367,20 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
             opt, states = D.trace(p, p + 1, 0, D.spp, buf)     # one pixel, its spp paths
             for c in range(3):
                 buf.zero()
-                D.backprop(opt, states, np.repeat(unit[c:c + 1] / D.spp, D.spp, axis=0), buf)
+                D.backprop(opt, states, seeds[c], buf)
                 out[p, c] = pixel_derivative(buf)
+
+    _, i0, count = D.ds.leaf(param)
+    scalar = np.ndim(value) == 0
+    seeds = [np.repeat(unit[c:c + 1] / D.spp, D.spp, axis=0) for c in range(3)]
 
     def pixel_derivative(buf: _Adjoints) -> float:
         grads = {id(live): a.numpy() for live, a in buf.pairs()}
-        if id(leaf) in grads:               # a parameter the path kernel reads directly
-            g = D.extract(param, grads[id(leaf)])
+        if id(leaf) in grads:               # a parameter the path kernel reads directly (D.extract)
+            g = grads[id(leaf)][i0:i0 + count].astype(np.float64)
+            if scalar:                      # a scalar stored as RGB: the channels' sum
+                return float(np.sum(g)) * float(direction)
+            return float(np.sum(g.reshape(direction.shape) * direction))
         elif vel is not None and all(key in vel for key in grads):
             # a pose with known velocities of the live arrays: J·direction
             return float(sum(np.sum(g64 * vel[key]) for key, g64 in grads.items()))
