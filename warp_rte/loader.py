@@ -59,7 +59,7 @@ import numpy as np
 from . import meshes, transforms
 from .meshes import MeshError
 from .scene import (BSDF, BSDF_TYPES, EMITTER_TYPES, MEDIUM_TYPES, PHASE_TYPES, Emitter, Integrator, Medium, ParameterError, Phase, Scene, Sensor, Shape,
-                    _check_range, _validate)
+                    INT32_MAX, _check_range, _validate)
 from .volgrid import VolError, read_vol
 
 __all__ = ["SceneError", "load_file", "load_dict"]
@@ -937,7 +937,9 @@ class _Builder:
         size = []
         for key, default in (("width", 768), ("height", 576)):
             size.append(p.get(key, default, _to_int))
-            p.checked(key, _check_range, f"{ident}.{key}", size[-1], lo=1)
+            p.checked(key, _check_range, f"{ident}.{key}", size[-1], lo=1, hi=INT32_MAX)
+        p.checked("height", _check_range, f"{ident}: width x height", size[0] * size[1], hi=INT32_MAX,
+                  what=" (pixels are numbered in 32-bit integers)")
         for key in ("pixel_format", "component_format", "file_format"):
             p.get(key, None, _to_str)               # output encoding: not applicable
         p.get("sample_border", False, _to_bool)
@@ -950,7 +952,7 @@ class _Builder:
 
     def _sampler(self, p: _Props, ident: str, type: str) -> int:
         spp = p.get("sample_count", 4, _to_int)
-        p.checked("sample_count", _check_range, f"{ident}.sample_count", spp, lo=1)
+        p.checked("sample_count", _check_range, f"{ident}.sample_count", spp, lo=1, hi=INT32_MAX)
         p.get("seed", 0, _to_int)                   # render(seed=...) decides: not applicable
         if type in ("stratified", "multijitter", "orthogonal"):
             p.get("jitter", True, _to_bool)
@@ -963,6 +965,6 @@ class _Builder:
         it = Integrator(type=type, max_depth=p.get("max_depth", -1, _to_int),
                         rr_depth=p.get("rr_depth", 5, _to_int),
                         hide_emitters=p.get("hide_emitters", False, _to_bool))
-        p.checked("max_depth", _check_range, f"{ident}.max_depth", it.max_depth, lo=-1)
-        p.checked("rr_depth", _check_range, f"{ident}.rr_depth", it.rr_depth, lo=1)
+        p.checked("max_depth", _check_range, f"{ident}.max_depth", it.max_depth, lo=-1, hi=INT32_MAX)
+        p.checked("rr_depth", _check_range, f"{ident}.rr_depth", it.rr_depth, lo=1, hi=INT32_MAX)
         return it

@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 from .kernels.volpath import Options, render_kernel
-from .scene import Scene
+from .scene import INT32_MAX, Scene
 from .upload import DeviceScene
 
 CHUNK_ROWS = 4
@@ -34,6 +34,9 @@ def make_options(scene: Scene, spp: int, seed: int, pixel_begin: int,
     depth: the gradient chains launches, warp_rte.differentiate). sample_begin and
     sample_count (default spp) pick the samples of a path_segment_kernel launch."""
     integ = scene.integrator
+    for name, v, lo in (("max_depth", integ.max_depth, -1), ("rr_depth", integ.rr_depth, 1)):
+        if not _is_int(v) or not (lo <= v <= INT32_MAX):
+            raise ValueError(f"scene.integrator.{name} must be an integer in [{lo}, 2^31 - 1], got {v!r}")
     opt = Options()
     opt.max_depth = UNLIMITED_DEPTH if integ.max_depth < 0 else int(integ.max_depth)
     opt.rr_depth = int(integ.rr_depth)
@@ -78,11 +81,17 @@ def run_chunks(work: Callable[[int, int], None], chunks: list[tuple[int, int]],
             bar.close()
 
 
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
 def check_spp_seed(spp: int, seed: int) -> None:
-    if not isinstance(spp, (int, np.integer)) or spp < 1:
-        raise ValueError(f"spp must be a positive integer, got {spp!r}")
-    if not isinstance(seed, (int, np.integer)) or not (0 <= seed < 2**31):
-        raise ValueError(f"seed must be an integer in [0, 2^31), got {seed!r}")
+    """spp in [1, 2^31 - 1] and seed in [0, 2^31 - 1], as integers (not bools): the kernels
+    hold both in 32-bit integers, where a larger value would wrap around silently."""
+    if not _is_int(spp) or not (1 <= spp <= INT32_MAX):
+        raise ValueError(f"spp must be an integer in [1, 2^31 - 1], got {spp!r}")
+    if not _is_int(seed) or not (0 <= seed <= INT32_MAX):
+        raise ValueError(f"seed must be an integer in [0, 2^31 - 1], got {seed!r}")
 
 
 def render(scene: Scene, spp: int | None = None, seed: int = 0, sensor: str | None = None,

@@ -129,6 +129,10 @@ def _check_finite(name: str, v: np.ndarray) -> None:
         raise ParameterError(f"{name}: value {v!r} contains NaN or inf")
 
 
+# The kernels count pixels, samples and depths in 32-bit integers: larger counts would wrap.
+INT32_MAX = 2**31 - 1
+
+
 def _check_range(name: str, v, lo=None, hi=None, lo_open=False, hi_open=False, what="") -> None:
     a = np.asarray(v, dtype=np.float64)
     _check_finite(name, a)
