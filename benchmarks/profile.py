@@ -26,7 +26,7 @@ sample and as a share of the full render:
   the scene-setup tape, state allocation, launches, copies to numpy).
 
 Also printed: the mean number of scattering events per camera path and the number of
-differentiable launches a chain needed. Prints Markdown tables (paste them into the README).
+differentiable launches a chunk of rows needed. Prints Markdown tables (paste them into the README).
 """
 from __future__ import annotations
 
@@ -73,13 +73,12 @@ def flight_kernel(geo: Geometry, media: Media, em: Emitters, cam: Camera, opt: O
                   out: wp.array(dtype=wp.vec3)):
     tid = wp.tid()
     o, d, rng = sample_start(cam, opt, opt.pixel_begin + tid / opt.spp, tid % opt.spp)
-    outcome, face, t, medium, logw, rng = walk(geo, media, o, d, cam.medium, -1, 1.0e30, 1, rng,
-                                               opt.walk_log, -1)
+    outcome, face, t, medium, logw, rng = walk(geo, media, o, d, cam.medium, -1, 1.0e30, 1, rng)
     r = logw
     if nee == 1 and t < 1.0e29:
         x = o + t * d
         wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
-        T, rng = transmittance(geo, media, x, wl, dist, medium, face, rng, opt.walk_log, -1)
+        T, rng = transmittance(geo, media, x, wl, dist, medium, face, rng)
         r = r + wp.cw_mul(T, le_w)
     out[tid] = r
 
@@ -136,10 +135,9 @@ def profile(xml: Path, spp: int, repeat: int) -> tuple[list[list[str]], dict]:
             for s0 in range(0, spp, count):
                 c = min(count, spp - s0)
                 t0 = time.perf_counter()
-                chain = D.trace(p0, p1, s0, c, buf)
-                states = chain.states
+                o, states = D.trace(p0, p1, s0, c, buf)
                 t1 = time.perf_counter()
-                D.backprop(chain, np.repeat(adj[p0:p1] / spp, c, axis=0), buf)
+                D.backprop(o, states, np.repeat(adj[p0:p1] / spp, c, axis=0), buf)
                 t2 = time.perf_counter()
                 t_fwd += t1 - t0
                 t_adj += t2 - t1

@@ -1,0 +1,19 @@
+"""The benchmark scripts run and print their tables (a smoke test: timings are not checked;
+speed is measured by running the scripts, never by a test)."""
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_profile_prints_every_part():
+    """benchmarks/profile.py on S1 at 1 spp: one table row per part of the cost."""
+    out = subprocess.run([sys.executable, str(REPO / "benchmarks" / "profile.py"),
+                          str(REPO / "tests" / "data" / "refs" / "S1.xml"), "--spp", "1", "--repeat", "1"],
+                         capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert out.returncode == 0, out.stderr[-2000:]
+    for part in ("camera rays", "+ first BVH query", "+ hit recomputation", "+ first free flight (walk)",
+                 "+ first NEE", "render kernel (whole paths)", "gradient: forward segments",
+                 "gradient: adjoint segments", "gradient: host overhead", "gradient, whole (wr.gradient)"):
+        assert f"| {part}" in out.stdout, part
