@@ -523,9 +523,9 @@ def test_integrators(tmp_path):
                                    '</integrator>')).integrator
     assert (it.type, it.hide_emitters) == ("prbvolpath", True)
     refused(tmp_path, '<integrator type="volpath">\n<integer name="max_depth" value="-2"/></integrator>',
-            "max_depth", "integrator_0.max_depth: value -2.0 is outside the allowed range [-1, inf]")
+            "max_depth", "integrator_0.max_depth: value -2.0 is outside the allowed range [-1, 2147483647]")
     refused(tmp_path, '<integrator type="path">\n<integer name="rr_depth" value="0"/></integrator>',
-            "rr_depth", "integrator_0.rr_depth: value 0.0 is outside the allowed range [1, inf]")
+            "rr_depth", "integrator_0.rr_depth: value 0.0 is outside the allowed range [1, 2147483647]")
     refused(tmp_path, '<integrator type="path" id="i1"/>\n<integrator type="path" id="i2"/>', 'id="i2"',
             "a second integrator")
 
