@@ -296,6 +296,9 @@ def gradient(scene: Scene, image_adjoint: np.ndarray, params: Sequence[str],
     (both default to spp); their adjoints of the world vertices and camera frame join the
     interior ones in the same backward pass.
     """
+    if isinstance(params, str):
+        raise TypeError(f"params must be a list of parameter names, got the string {params!r} "
+                        f"(write [{params!r}])")
     geometric = _check_boundary(scene, params, boundary)
     D = Differentiator(scene, params, spp, seed, sensor, threads, device)
     adj = np.asarray(image_adjoint, dtype=np.float32)
@@ -351,6 +354,8 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
     direction = np.asarray(direction, dtype=np.float64)
     if direction.shape != np.shape(value):
         raise ValueError(f"direction has shape {direction.shape}; {param} has shape {np.shape(value)}")
+    if not np.all(np.isfinite(direction)):
+        raise ValueError(f"direction {direction.tolist()} for {param} contains NaN or inf")
     D = Differentiator(scene, [param], spp, seed, sensor, threads, device)
     leaf = D.ds.leaf(param)[0]
     vel = velocities(D.ds, param, direction) if geometric else None

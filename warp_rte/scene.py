@@ -124,9 +124,16 @@ class ParameterError(ValueError):
     """A parameter value outside its allowed range, or of the wrong shape."""
 
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
 def _check_finite(name: str, v: np.ndarray) -> None:
+    """Finite, and finite as float32 too: the kernels compute in float32, where 1e39 is inf."""
     if not np.all(np.isfinite(v)):
         raise ParameterError(f"{name}: value {v!r} contains NaN or inf")
+    if np.any(np.abs(v) > FLOAT32_MAX):
+        raise ParameterError(f"{name}: value {v!r} does not fit in float32 (|x| <= {FLOAT32_MAX:.4g}), "
+                             "in which the kernels compute")
 
 
 # The kernels count pixels, samples and depths in 32-bit integers: larger counts would wrap.
