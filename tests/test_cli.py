@@ -199,3 +199,15 @@ def test_real_derivative_tiny(tmp_path):
     d = read_image(out)
     assert d.shape == (8, 8, 3) and np.any(d != 0.0)
     assert read_image(out.with_suffix(".png")).shape == (8, 8, 3)
+
+
+def test_version():
+    """`warp-rte --version` and `warp_rte.__version__` give the installed version."""
+    import subprocess
+    import sys
+    from importlib.metadata import version
+
+    import warp_rte
+    out = subprocess.run([sys.executable, "-m", "warp_rte.cli", "--version"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == f"warp-rte {version('warp-rte')}", out
+    assert warp_rte.__version__ == version("warp-rte")

@@ -15,5 +15,11 @@ from .loader import SceneError, load_dict, load_file
 from .render import render
 from .scene import ParameterError, Scene
 
-__all__ = ["Scene", "ParameterError", "SceneError", "load_file", "load_dict", "render",
+try:
+    from importlib.metadata import PackageNotFoundError, version as _version
+    __version__ = _version("warp-rte")
+except PackageNotFoundError:      # imported from a source folder that was never installed
+    __version__ = "unknown"
+
+__all__ = ["__version__", "Scene", "ParameterError", "SceneError", "load_file", "load_dict", "render",
            "derivative_image", "gradient", "read_image", "write_image"]

@@ -146,6 +146,14 @@ def _cmd_derivative(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- entry point
+def _package_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("warp-rte")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def _build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("scene", help="Mitsuba 3 XML scene file")
@@ -160,6 +168,7 @@ def _build_parser() -> argparse.ArgumentParser:
                         help="CPU threads (default: the renderer's choice)")
 
     parser = argparse.ArgumentParser(prog="warp-rte", description="Differentiable volumetric rendering on NVIDIA Warp.")
+    parser.add_argument("--version", action="version", version=f"warp-rte {_package_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_render(sub, common)
     _add_derivative(sub, common)

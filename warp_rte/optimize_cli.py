@@ -47,13 +47,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
-import tomllib
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:                       # Python 3.10 (Ubuntu 22.04): the same parser, from PyPI
+    import tomli as tomllib
 
 import warp_rte as wr
 from warp_rte import optim
