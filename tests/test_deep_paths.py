@@ -8,7 +8,6 @@ render, with common random numbers (the same seed on both sides of σt ± h), ov
 same seeds; the z-score combines both standard errors.
 """
 import numpy as np
-import pytest
 
 import warp_rte as wr
 from warp_rte.kernels.volpath import GRAD_SEGMENT
