@@ -30,7 +30,7 @@ VERTEX_MEDIUM = wp.constant(2)
 VERTEX_ESCAPED = wp.constant(3)   # no vertex: the free flight left the scene
 
 # Scattering events one differentiable launch unrolls. A gradient of any depth chains
-# launches; 4 was the fastest of 2, 4, 8 and 16 (benchmarks/profile.py, docs/gradient.md).
+# launches; 4 and 8 ran about as fast, and 4 compiles faster (docs/gradient.md).
 GRAD_SEGMENT = 4
 wp.set_module_options({"max_unroll": GRAD_SEGMENT})
 
@@ -120,11 +120,8 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
     arriving there before the scattering weight (after the free flight's T/p; σs included
     at a medium vertex), the medium the ray arrived through, the face (-1 in a medium), and
     the depth before this event. The vertex is reported even when the path ends at it.
+    Callers call it for live paths only (alive = 1): every caller tests `alive` first.
     """
-    if alive == 0:
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
-               VERTEX_NONE, o, beta, medium, -1, depth
-
     # ---------------- Russian roulette (Mitsuba: q = min(max β, 0.95) past rr_depth)
     if depth > opt.rr_depth:
         q = wp.min(detach_f(wp.max(wp.max(beta[0], beta[1]), beta[2])), 0.95)

@@ -190,6 +190,7 @@ class Differentiator:
             scene.params._lookup(n)     # unknown names raise here, naming the known ones
         self.scene = scene
         self.params = list(params)
+        self._shapes = {n: np.shape(scene.params[n]) for n in self.params}
         self.device = device
         self.ds = DeviceScene(scene, sensor=sensor, device=device, grad_params=set(params))
         self.tape = wp.Tape()
@@ -269,10 +270,10 @@ class Differentiator:
         """The gradient of parameter `name`, shaped like its value, from its array's gradient."""
         _, i0, count = self.ds.leaf(name)
         grad = leaf_grad[i0:i0 + count]
-        value = self.scene.params[name]
-        if np.ndim(value) == 0:
+        shape = self._shapes[name]
+        if shape == ():
             return float(np.sum(grad))        # a scalar stored as RGB: sum the channels
-        return grad.reshape(np.shape(value)).astype(np.float64)
+        return grad.reshape(shape).astype(np.float64)
 
     def _live_arrays(self):
         for s in (self.ds.geometry, self.ds.bsdfs, self.ds.media, self.ds.emitters, self.ds.camera):
@@ -375,17 +376,12 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
                 D.backprop(opt, states, seeds[c], buf)
                 out[p, c] = pixel_derivative(buf)
 
-    _, i0, count = D.ds.leaf(param)
-    scalar = np.ndim(value) == 0
     seeds = [np.repeat(unit[c:c + 1] / D.spp, D.spp, axis=0) for c in range(3)]
 
     def pixel_derivative(buf: _Adjoints) -> float:
         grads = {id(live): a.numpy() for live, a in buf.pairs()}
-        if id(leaf) in grads:               # a parameter the path kernel reads directly (D.extract)
-            g = grads[id(leaf)][i0:i0 + count].astype(np.float64)
-            if scalar:                      # a scalar stored as RGB: the channels' sum
-                return float(np.sum(g)) * float(direction)
-            return float(np.sum(g.reshape(direction.shape) * direction))
+        if id(leaf) in grads:               # a parameter the path kernel reads directly
+            g = D.extract(param, grads[id(leaf)])
         elif vel is not None and all(key in vel for key in grads):
             # a pose with known velocities of the live arrays: J·direction
             return float(sum(np.sum(g64 * vel[key]) for key, g64 in grads.items()))
