@@ -12,6 +12,8 @@ can differentiate it (docs/warp-notes.md, docs/estimator.md §3):
   backward pass) and carries the path state in and out through `PathStates` arrays, so a
   path of any depth is a chain of launches, each one differentiated (docs/gradient.md).
 """
+from typing import Any
+
 import warp as wp
 
 from .autodiff import detach_f, detach_v
@@ -67,6 +69,74 @@ class PathStates:
     count_direct: wp.array(dtype=int)
     o_face: wp.array(dtype=int)
     rng: wp.array(dtype=wp.uint32)
+
+
+@wp.struct
+class PixelCopies:
+    """Per-pixel copies of the live arrays one derivative image differentiates
+    (warp_rte.differentiate.derivative_image). Row r of a field is the copy that the paths of
+    pixel opt.pixel_begin + r read, so the adjoint that lands in row r is that pixel's alone,
+    and one adjoint launch gives every pixel's derivative. A field with no rows (shape
+    (0, 1)) is not copied: the paths read the scene's own array. Fields are named
+    <struct>_<field> after the scene arrays they copy; `rows` = 0 switches copying off."""
+    rows: int
+    geo_vertices: wp.array2d(dtype=wp.vec3)
+    geo_normals: wp.array2d(dtype=wp.vec3)
+    bsdfs_reflectance: wp.array2d(dtype=wp.vec3)
+    bsdfs_alpha: wp.array2d(dtype=float)
+    bsdfs_eta: wp.array2d(dtype=wp.vec3)
+    bsdfs_k: wp.array2d(dtype=wp.vec3)
+    bsdfs_specular_reflectance: wp.array2d(dtype=wp.vec3)
+    media_sigma_t: wp.array2d(dtype=wp.vec3)
+    media_albedo: wp.array2d(dtype=wp.vec3)
+    media_scale: wp.array2d(dtype=float)
+    media_g: wp.array2d(dtype=float)
+    media_density: wp.array2d(dtype=float)
+    media_albedo_grid: wp.array2d(dtype=float)
+    media_world_to_grid: wp.array2d(dtype=wp.mat44)
+    media_albedo_to_grid: wp.array2d(dtype=wp.mat44)
+    em_radiance: wp.array2d(dtype=wp.vec3)
+    em_position: wp.array2d(dtype=wp.vec3)
+    em_frame: wp.array2d(dtype=wp.mat33)
+    em_cutoff: wp.array2d(dtype=float)
+    em_beam_width: wp.array2d(dtype=float)
+    cam_frame: wp.array2d(dtype=wp.vec3)
+
+
+@wp.func
+def row_or(a: wp.array(dtype=Any), rows: wp.array2d(dtype=Any), r: int):
+    """Row r of `rows` (an array view), or `a` where `rows` has no rows."""
+    if rows.shape[0] > 0:
+        return rows[r]
+    return a
+
+
+@wp.func
+def read_pixel_copies(pc: PixelCopies, r: int, geo: Geometry, bsdfs: BSDFs, media: Media,
+                      em: Emitters, cam: Camera):
+    """The scene structs with their arrays replaced by pixel row r of `pc` where copied."""
+    geo.vertices = row_or(geo.vertices, pc.geo_vertices, r)
+    geo.normals = row_or(geo.normals, pc.geo_normals, r)
+    bsdfs.reflectance = row_or(bsdfs.reflectance, pc.bsdfs_reflectance, r)
+    bsdfs.alpha = row_or(bsdfs.alpha, pc.bsdfs_alpha, r)
+    bsdfs.eta = row_or(bsdfs.eta, pc.bsdfs_eta, r)
+    bsdfs.k = row_or(bsdfs.k, pc.bsdfs_k, r)
+    bsdfs.specular_reflectance = row_or(bsdfs.specular_reflectance, pc.bsdfs_specular_reflectance, r)
+    media.sigma_t = row_or(media.sigma_t, pc.media_sigma_t, r)
+    media.albedo = row_or(media.albedo, pc.media_albedo, r)
+    media.scale = row_or(media.scale, pc.media_scale, r)
+    media.g = row_or(media.g, pc.media_g, r)
+    media.density = row_or(media.density, pc.media_density, r)
+    media.albedo_grid = row_or(media.albedo_grid, pc.media_albedo_grid, r)
+    media.world_to_grid = row_or(media.world_to_grid, pc.media_world_to_grid, r)
+    media.albedo_to_grid = row_or(media.albedo_to_grid, pc.media_albedo_to_grid, r)
+    em.radiance = row_or(em.radiance, pc.em_radiance, r)
+    em.position = row_or(em.position, pc.em_position, r)
+    em.frame = row_or(em.frame, pc.em_frame, r)
+    em.cutoff = row_or(em.cutoff, pc.em_cutoff, r)
+    em.beam_width = row_or(em.beam_width, pc.em_beam_width, r)
+    cam.frame = row_or(cam.frame, pc.cam_frame, r)
+    return geo, bsdfs, media, em, cam
 
 
 @wp.func(inline=True)
@@ -305,7 +375,7 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
 @wp.kernel
 def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, media: Media,
                         em: Emitters, cam: Camera, opt: Options, first: int,
-                        s_in: PathStates, s_out: PathStates):
+                        s_in: PathStates, s_out: PathStates, pc: PixelCopies):
     """Differentiable: GRAD_SEGMENT scattering events of `opt.paths_per_thread` camera paths
     a thread (path i = tid * paths_per_thread + j < opt.path_count).
 
@@ -313,6 +383,8 @@ def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, media: Media,
     s_in. Writes the state after the last event to s_out (alive = 0 once a path ends; its
     L is then final). Launched forward until no path is alive, then with adjoint=True in
     reverse order (warp_rte.differentiate), this is term (A) for paths of any depth.
+    With pc.rows > 0 each path reads its pixel's copies of the differentiated arrays
+    (PixelCopies): a derivative image in one adjoint launch a channel.
     The loop over a thread's paths is dynamic, which the adjoint replays correctly: its
     body carries nothing from one path to the next. Several paths a thread, because each
     thread copies the launch's structs (several KB, twice in the adjoint) before it starts.
@@ -320,6 +392,9 @@ def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, media: Media,
     for j in range(opt.paths_per_thread):
         i = wp.tid() * opt.paths_per_thread + j
         if i < opt.path_count:
+            if pc.rows > 0:
+                geo, bsdfs, media, em, cam = read_pixel_copies(pc, i / opt.sample_count, geo, bsdfs,
+                                                               media, em, cam)
             if first == 1:
                 pixel = opt.pixel_begin + i / opt.sample_count
                 o, d, rng = sample_start(cam, opt, pixel, opt.sample_begin + i % opt.sample_count)

@@ -1,4 +1,6 @@
 """Interior derivatives (term (A) of docs/estimator.md) against references and analytic cases."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -42,16 +44,67 @@ def test_dsigma_t_tiles_match_finite_differences(name, spp):
     assert abs(z_sum) < 3.0, f"image sum z = {z_sum:.2f}"
 
 
-def test_gradient_equals_adjoint_weighted_derivative_image():
-    """gradient(adjoint) = Σ adjoint · derivative_image: the same estimator, same seed."""
-    scene = wr.load_file(str(REFS / "S2.xml"), spp=2)
-    scene.sensors[0].width = scene.sensors[0].height = 16
+def small(xml: str, res: int = 16):
+    scene = wr.load_file(xml, spp=2)
+    scene.sensors[0].width = scene.sensors[0].height = res
+    return scene
+
+
+def random_direction(scene, name: str):
+    """A fixed random direction shaped like the parameter (None for a scalar)."""
+    shape = np.shape(scene.params[name])
+    return None if shape == () else np.random.default_rng(2).standard_normal(shape)
+
+
+SCENES = Path(__file__).resolve().parent.parent / "examples" / "scenes"
+
+
+# Every kind of live array a derivative image copies per pixel (kernels/volpath.py,
+# PixelCopies), and each way warp_rte.differentiate.pixel_tangents finds its velocity: the
+# parameter's own array (RGB, scalar, scalar stored as RGB, a density grid), the float64
+# placement maths (shape and sensor poses), and the setup tape (emitter and medium poses,
+# angles given in degrees).
+@pytest.mark.parametrize("xml,name", [
+    (REFS / "S2.xml", "fog.sigma_t"), (REFS / "S2.xml", "fog.g"), (REFS / "S2.xml", "fog.scale"),
+    (REFS / "S2.xml", "light_emitter.radiance"),
+    (SCENES / "fog_spot.xml", "spot.translate"), (SCENES / "fog_spot.xml", "spot.rotate"),
+    (SCENES / "fog_spot.xml", "spot.cutoff_angle"), (SCENES / "fog_spot.xml", "spot.beam_width"),
+    (SCENES / "fog_spot.xml", "spot.intensity"), (SCENES / "fog_spot.xml", "env.radiance"),
+    (SCENES / "fog_spot.xml", "floor_bsdf.reflectance"), (SCENES / "fog_spot.xml", "box.translate"),
+    (SCENES / "nlos_smoke.xml", "smoke.density"), (SCENES / "nlos_smoke.xml", "smoke.translate"),
+    (SCENES / "nlos_smoke.xml", "smoke.rotate"),
+    (SCENES / "glass_box.xml", "glass.alpha"), (SCENES / "glass_box.xml", "glass.eta"),
+    (SCENES / "glass_box.xml", "camera.fov"), (SCENES / "glass_box.xml", "camera.rotate"),
+])
+def test_gradient_equals_adjoint_weighted_derivative_image(xml, name):
+    """gradient(adjoint) · direction = Σ adjoint · derivative_image (term (A)): reverse mode
+    and the per-pixel copies run the same estimator with the same seed, so the two agree
+    to float rounding. A velocity missing or wrong for one array kind fails here."""
+    scene = small(str(xml))
     adj = np.random.default_rng(1).random((16, 16, 3)).astype(np.float32)
-    for name, direction in [("fog.sigma_t", np.array([1.0, 0.0, 0.0])), ("fog.g", None)]:
-        g = wr.gradient(scene, adj, [name], spp=2, seed=4, boundary=False)[name]
-        d = wr.derivative_image(scene, name, direction=direction, spp=2, seed=4, boundary=False)
-        g_dir = float(np.sum(np.asarray(g) * (1.0 if direction is None else direction)))
-        assert np.isclose(g_dir, float(np.sum(adj * d)), rtol=1e-4, atol=1e-6), name
+    direction = random_direction(scene, name)
+    g = wr.gradient(scene, adj, [name], spp=2, seed=4, boundary=False)[name]
+    d = wr.derivative_image(scene, name, direction=direction, spp=2, seed=4, boundary=False)
+    g_dir = float(np.sum(np.asarray(g) * (1.0 if direction is None else direction)))
+    assert abs(g_dir) > 1e-6, f"{name}: the check needs a nonzero gradient"
+    assert np.isclose(g_dir, float(np.sum(adj * d)), rtol=1e-4, atol=1e-6), name
+
+
+def test_derivative_image_is_the_same_whatever_the_chunking(monkeypatch):
+    """One pixel a chain (the copies' memory cap) and two samples a chain (sample batches)
+    give the image of the default chunking, to float rounding: the chunks only regroup
+    the same paths."""
+    import warp_rte.differentiate as dm
+    scene = small(str(SCENES / "fog_spot.xml"), 8)
+    kw = dict(direction=(1.0, 0.0, 0.5), spp=4, seed=3, boundary=False, threads=1)
+    ref_img = wr.derivative_image(scene, "spot.translate", **kw)
+    monkeypatch.setattr(dm, "PIXEL_COPY_BYTES", 1)
+    one_pixel = wr.derivative_image(scene, "spot.translate", **kw)
+    monkeypatch.setattr(dm, "SAMPLES_PER_LAUNCH", 2)
+    batches = wr.derivative_image(scene, "spot.translate", **kw)
+    assert np.abs(ref_img).max() > 0
+    np.testing.assert_allclose(one_pixel, ref_img, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(batches, ref_img, rtol=1e-5, atol=1e-6)
 
 
 def beer_lambert_scene(sigma_t: float, thickness: float, spp: int = 64) -> dict:

@@ -17,7 +17,6 @@ vertices and camera frame, added to the interior ones before that same backward 
 """
 from __future__ import annotations
 
-import threading
 import warnings
 from typing import Iterable, Sequence
 
@@ -31,7 +30,7 @@ from .kernels.camera import Camera
 from .kernels.emitters import Emitters
 from .kernels.geometry import Geometry
 from .kernels.media import Media
-from .kernels.volpath import PathStates, path_segment_kernel
+from .kernels.volpath import PathStates, PixelCopies, path_segment_kernel
 from .launch import default_threads, row_chunks, run_tasks
 from .render import INT32_MAX, check_film, check_finite_result, check_spp_seed, is_int, make_options
 from .scene import Scene
@@ -44,6 +43,8 @@ from .upload import DeviceScene
 SAMPLES_PER_LAUNCH = 4096
 # Paths one thread of the path kernel follows (path_segment_kernel says why).
 PATHS_PER_THREAD = 64
+# derivative_image: bytes of pixel copies (values and gradients) one worker may hold.
+PIXEL_COPY_BYTES = 256 * 2**20
 
 _GEOMETRIC = {"shape": ("translate", "rotate", "vertex_positions"),
               "sensor": ("translate", "rotate", "fov"),
@@ -173,10 +174,13 @@ class _Adjoints:
     and its path states and recorded launches, kept from one chain of launches to the next
     (allocating twelve arrays cost 0.27 ms, ten launches' worth, each time)."""
 
-    def __init__(self, ds: DeviceScene):
+    def __init__(self, ds: DeviceScene, copies: PixelCopies | None = None,
+                 copies_of: dict[str, tuple[wp.array, np.ndarray]] | None = None):
         made = [_struct_view(cls, s) for cls, s in _scene_structs(ds)]
         self.structs = [m[0] for m in made]
         self._grads = [g for m in made for g in m[1].values()]
+        self.copies = _no_copies(ds.device) if copies is None else copies
+        self.copies_of = copies_of or {}      # derivative_image: {field: (rows array, velocity)}
         self._states: dict[tuple[int, int], tuple[PathStates, wp.array]] = {}
         self.launches: dict[tuple[int, int, bool], wp.Launch] = {}   # see Differentiator._launch
 
@@ -266,7 +270,7 @@ class Differentiator:
             g, b, m, e, c = buf.structs
             s_in = buf.states(0, 1) if k == 0 else buf.states(k, n)
             # struct adjoints go to the .grad of the structs' own arrays (see _struct_view)
-            args = [g, b, m, e, c, opt, int(k == 0), s_in, buf.states(k + 1, n)]
+            args = [g, b, m, e, c, opt, int(k == 0), s_in, buf.states(k + 1, n), buf.copies]
             cmd = wp.launch(path_segment_kernel, dim=_threads(opt), device=self.device, inputs=args,
                             adj_inputs=args if adjoint else [], adjoint=adjoint, record_cmd=True)
             buf.launches[key] = cmd
@@ -356,14 +360,16 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
                      device: str = "cpu", sppe: int | None = None,
                      sppse: int | None = None) -> np.ndarray:
     """Per-pixel derivative ∂I/∂π · direction, computed by the estimator (not by finite
-    differences): each pixel and channel is one reverse pass of the path kernel.
+    differences). Returns (H, W, 3) float32.
 
     direction: required for a vector parameter (same shape as the value); a scalar
-    parameter's direction defaults to 1. Returns (H, W, 3) float32.
-    With `boundary=True`, a geometric parameter also gets terms (B) and (C), in forward
-    mode from the velocities of the world vertices and camera frame (`sppe`, `sppse`: see
-    `gradient`). The interior part of a pose is then dotted with the same velocities
-    instead of going through the setup tape pixel by pixel (the same numbers, faster).
+    parameter's direction defaults to 1.
+    Term (A) takes one adjoint launch per channel for a chain of pixels: each pixel's paths
+    read their own copies of the live arrays the parameter moves (`PixelCopies`), and
+    pixel p's derivative is Σ_k ∂I_p/∂x_k · ẋ_k over the adjoint of its copy, with ẋ the
+    velocity of the live arrays (`pixel_tangents`). With `boundary=True`, a geometric
+    parameter also gets terms (B) and (C), in forward mode from the same velocities of the
+    world vertices and camera frame (`sppe`, `sppse`: see `gradient`).
     """
     geometric = _check_boundary(scene, [param], boundary)
     value = scene.params[param]
@@ -378,40 +384,142 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
         raise ValueError(f"direction {direction.tolist()} for {param} contains NaN or inf")
     D = Differentiator(scene, [param], spp, seed, sensor, threads, device)
     e, se = _edge_counts(D.spp, sppe, sppse, D.W * D.H)
-    leaf = D.ds.leaf(param)[0]
-    vel = velocities(D.ds, param, direction) if geometric else None
+    tangents = pixel_tangents(D, param, direction)
     n_pix = D.W * D.H
-    out = np.zeros((n_pix, 3), np.float32)
-    unit = np.eye(3, dtype=np.float32)
+    out = np.zeros((n_pix, 3), np.float64)
+    row_bytes = sum(2 * live.capacity for live, _ in tangents.values())   # a row's values and gradients
+    rows = max(1, min(n_pix, SAMPLES_PER_LAUNCH // min(D.spp, SAMPLES_PER_LAUNCH),
+                      PIXEL_COPY_BYTES // max(row_bytes, 1)))
+    chunks = [(p, min(p + rows, n_pix)) for p in range(0, n_pix, rows)]
 
-    def work(pixels: tuple[int, int], buf: _Adjoints) -> None:
-        p0, p1 = pixels
-        for p in range(p0, p1):
-            opt, states = D.trace(p, p + 1, 0, D.spp, buf)     # one pixel, its spp paths
-            for c in range(3):
-                buf.zero()
-                D.backprop(opt, states, seeds[c], buf)
-                out[p, c] = pixel_derivative(buf)
+    def work(chunk: tuple[int, int], buf: _Adjoints) -> None:
+        p0, p1 = chunk
+        count = max(1, min(D.spp, SAMPLES_PER_LAUNCH // (p1 - p0)))
+        for s0 in range(0, D.spp, count):
+            c = min(count, D.spp - s0)
+            opt, states = D.trace(p0, p1, s0, c, buf)
+            for ch in range(3):                    # one adjoint chain a channel
+                for rows_arr, _ in buf.copies_of.values():
+                    rows_arr.grad.zero_()
+                seed_ch = np.zeros(((p1 - p0) * c, 3), np.float32)
+                seed_ch[:, ch] = 1.0 / D.spp
+                D.backprop(opt, states, seed_ch, buf)
+                for rows_arr, v in buf.copies_of.values():
+                    g = rows_arr.grad.numpy()[:p1 - p0].reshape(p1 - p0, -1)
+                    out[p0:p1, ch] += g.astype(np.float64) @ v.reshape(-1)
 
-    seeds = [np.repeat(unit[c:c + 1] / D.spp, D.spp, axis=0) for c in range(3)]
-
-    def pixel_derivative(buf: _Adjoints) -> float:
-        grads = {id(live): a.numpy() for live, a in buf.pairs()}
-        if id(leaf) in grads:               # a parameter the path kernel reads directly
-            g = D.extract(param, grads[id(leaf)])
-        elif vel is not None and all(key in vel for key in grads):
-            # a pose with known velocities of the live arrays: J·direction
-            return float(sum(np.sum(g64 * vel[key]) for key, g64 in grads.items()))
-        else:                               # a pose: through the setup tape, serially
-            with tape_lock:
-                g = D.leaf_gradients(grads)[param]
-        return float(np.sum(np.asarray(g) * direction))
-
-    tape_lock = threading.Lock()
-    run_tasks(work, [(p, min(p + D.W, n_pix)) for p in range(0, n_pix, D.W)], D.threads,
-              progress, "derivative image", worker_state=lambda: _Adjoints(D.ds))   # buffers a thread
-    out = out.reshape(D.H, D.W, 3)
+    if tangents:                               # else the interior term is zero
+        run_tasks(work, chunks, D.threads, progress, "derivative image",
+                  worker_state=lambda: _Adjoints(D.ds, *_pixel_copies(D.ds, tangents, rows)))
+    img = out.reshape(D.H, D.W, 3).astype(np.float32)
     if geometric:
         terms = BoundaryTerms(D.ds, geometric, seed, e, se, D.threads)
-        out = out + terms.derivative_image_from(vel)
-    return check_finite_result(out, f"derivative image by {param}")
+        img = img + terms.derivative_image_from(velocities(D.ds, param, np.asarray(direction)))
+    return check_finite_result(img, f"derivative image by {param}")
+
+
+# ----------------------------------------------------------------------- pixel copies
+_STRUCT_OF = {"geo": "geometry", "bsdfs": "bsdfs", "media": "media", "em": "emitters", "cam": "camera"}
+# Live arrays whose velocity comes from the float64 placement maths (warp_rte.boundary.velocities)
+# when a shape or sensor parameter moves them: the others are small, and go through the tape.
+_PLACED = ("geo_vertices", "geo_normals", "cam_frame")
+# At most this many elements of one live array are differentiated through the setup tape,
+# one backward pass each.
+TAPE_TANGENT_LIMIT = 4096
+
+
+def _copied_arrays(ds: DeviceScene):
+    """(PixelCopies field, the scene's live array it copies) for every field."""
+    for name in PixelCopies.vars:
+        if name != "rows":
+            prefix, field = name.split("_", 1)
+            yield name, getattr(getattr(ds, _STRUCT_OF[prefix]), field)
+
+
+def pixel_tangents(D: Differentiator, param: str, direction: np.ndarray) -> dict[str, tuple[wp.array, np.ndarray]]:
+    """{PixelCopies field: (live array, ẋ)}: the velocity ẋ = ∂x/∂π · direction (float64,
+    shaped like x.numpy()) of each live array x that the parameter moves, nonzero ones only.
+
+    - x is the parameter's own array: ẋ is `direction` at its entries (a scalar stored as
+      RGB moves all three channels);
+    - vertices, normals and camera frame under a shape or sensor pose: `velocities`
+      (float64 placement maths);
+    - any other x (emitter and medium poses, angles in degrees): one backward pass of the
+      scene-setup tape per element of x, ẋ_k = ∂x_k/∂leaf · direction (exact, as the tape).
+    """
+    ds = D.ds
+    kind = D.scene.params.entry(param)[0]
+    leaf, i0, count = ds.leaf(param)
+    placed = velocities(ds, param, direction) if kind in ("shape", "sensor") else {}
+    out = {}
+    for name, live in _copied_arrays(ds):
+        if not live.requires_grad:
+            continue
+        if live is leaf:
+            v = np.zeros(live.numpy().shape)
+            v[i0:i0 + count] = direction.reshape(v[i0:i0 + count].shape) if direction.ndim else direction
+        elif name in _PLACED and id(live) in placed:
+            v = np.asarray(placed[id(live)], np.float64).reshape(live.numpy().shape)
+        elif name in _PLACED:
+            continue                            # not moved by this parameter
+        else:
+            v = _tape_tangent(D, live, leaf, i0, count, direction, f"{param}: {name}")
+        if np.any(v != 0):
+            out[name] = (live, v)
+    return out
+
+
+def _tape_tangent(D: Differentiator, live: wp.array, leaf: wp.array, i0: int, count: int,
+                  direction: np.ndarray, what: str) -> np.ndarray:
+    """ẋ = ∂x/∂leaf[i0:i0+count] · direction for the live array x, row by row of the Jacobian
+    (one backward pass of the setup tape per element of x)."""
+    shape = live.numpy().shape
+    size = int(np.prod(shape))
+    if size > TAPE_TANGENT_LIMIT:
+        raise ValueError(f"{what}: {size} elements to differentiate through the scene-setup tape; "
+                         f"at most {TAPE_TANGENT_LIMIT} are supported")
+    v = np.zeros(size)
+    for k in range(size):
+        seed = np.zeros(size, np.float32)
+        seed[k] = 1.0
+        D.tape.zero()
+        live.grad.assign(seed.reshape(shape))
+        D.tape.backward()
+        g = leaf.grad.numpy()[i0:i0 + count].astype(np.float64)
+        g = g.reshape(direction.shape) if direction.ndim else g.sum()   # a scalar as RGB: all channels
+        v[k] = float(np.sum(g * direction))
+    D.tape.zero()
+    return v.reshape(shape)
+
+
+def _pixel_copies(ds: DeviceScene, tangents: dict, rows: int) -> tuple[PixelCopies, dict]:
+    """A PixelCopies of `rows` rows for the fields in `tangents` (each row the live array's
+    values, with a gradient), empty elsewhere. Returns (copies, {field: (rows array, ẋ)})."""
+    pc = _no_copies(ds.device, fresh=True)
+    pc.rows = rows
+    copies_of = {}
+    for name, live in _copied_arrays(ds):
+        if name in tangents:
+            a = live.numpy()
+            arr = wp.array(np.broadcast_to(a, (rows,) + a.shape).copy(), dtype=live.dtype,
+                           device=ds.device, requires_grad=True)
+            setattr(pc, name, arr)
+            copies_of[name] = (arr, tangents[name][1])
+    return pc, copies_of
+
+
+def _no_copies(device: str, fresh: bool = False) -> PixelCopies:
+    """A PixelCopies with no rows: the path kernel reads the scene's arrays (`gradient`)."""
+    if not fresh and device in _EMPTY_COPIES:
+        return _EMPTY_COPIES[device]
+    pc = PixelCopies()
+    pc.rows = 0
+    for name in PixelCopies.vars:
+        if name != "rows":
+            setattr(pc, name, wp.zeros((0, 1), dtype=PixelCopies.vars[name].type.dtype, device=device))
+    if not fresh:
+        _EMPTY_COPIES[device] = pc
+    return pc
+
+
+_EMPTY_COPIES: dict[str, PixelCopies] = {}
