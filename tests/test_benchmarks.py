@@ -17,3 +17,14 @@ def test_profile_prints_every_part():
                  "+ first NEE", "render kernel (whole paths)", "gradient: forward segments",
                  "gradient: adjoint segments", "gradient: host overhead", "gradient, whole (wr.gradient)"):
         assert f"| {part}" in out.stdout, part
+
+
+def test_derivative_image_benchmark_prints_its_table(tmp_path):
+    """benchmarks/derivative_image.py on S3 (and the bundled fog_spot) at 1 spp: a row a scene."""
+    (tmp_path / "S3.xml").write_text((REPO / "tests" / "data" / "refs" / "S3.xml").read_text())
+    (tmp_path / "occluder_box.obj").write_text((REPO / "tests" / "data" / "refs" / "occluder_box.obj").read_text())
+    out = subprocess.run([sys.executable, str(REPO / "benchmarks" / "derivative_image.py"), str(tmp_path),
+                          "--spp", "1", "--repeat", "1"], capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "| S3 | ground_bsdf.reflectance | 4096 | 1 |" in out.stdout, out.stdout
+    assert "| fog_spot | fog.sigma_t | 16384 | 1 |" in out.stdout, out.stdout
