@@ -701,13 +701,17 @@ def crossing_terms(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt:
 
 
 # ----------------------------------------------------------------------------- kernels
+# the shadow lines of point and spot lights (kernels/shadows.py uses the functions above)
+from .shadows import SHADOW_VERTEX_SEED, Shadows, shadow_vertex  # noqa: E402
+
+
 @wp.kernel(enable_backward=False)
 def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
                          opt: Options, bopt: BoundaryOptions, edges: Edges,
                          vertex_moves: wp.array(dtype=int),
                          em_center: wp.array(dtype=wp.vec3), em_radius: wp.array(dtype=float),
                          vel: wp.array(dtype=wp.vec3), cam_vel: wp.array(dtype=wp.vec3),
-                         adj_image: wp.array(dtype=wp.vec3),
+                         adj_image: wp.array(dtype=wp.vec3), sh: Shadows,
                          s_o: wp.array(dtype=wp.vec3), s_d: wp.array(dtype=wp.vec3),
                          s_t: wp.array(dtype=float), s_face: wp.array(dtype=int),
                          s_gy: wp.array(dtype=wp.vec3), s_gt: wp.array(dtype=float),
@@ -721,7 +725,8 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
     launch,) gets ∂I/∂π·direction. Reverse: adj_image (same pixels) are the pixel adjoints;
     g_vertices (V,) and g_frame (4,) get ∂loss/∂(world vertices, camera frame).
     s_*: per-thread scratch, bopt.max_vertices entries a thread (reverse mode). Forward
-    mode carries tangents and follows paths of any depth.
+    mode carries tangents and follows paths of any depth. sh: the shadow edges of point and
+    spot lights (kernels/shadows.py; sh.count = 0: none), whose light adjoints go to sh.g_light.
     """
     tid = wp.tid()
     pixel = bopt.pixel_begin + tid
@@ -823,6 +828,14 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
                                                 g_vertices, adj, v_kind, y, -d_prev, n_s, v_beta,
                                                 v_medium, v_face, v_depth, y_dot, include_static,
                                                 em_center, em_radius, stats, rng_b)
+                    acc = acc + c
+                    g_y = g_y + gy
+                # ---------------- shadow lines of point and spot lights seen from the vertex
+                if sh.count > 0 and (v_kind == VERTEX_SURFACE or v_kind == VERTEX_MEDIUM):
+                    rng_s = wp.rand_init(int(wp.rand_init(int(wp.rand_init(bopt.seed + SHADOW_VERTEX_SEED, pixel)), s)), n_v)
+                    c, gy, rng_s = shadow_vertex(geo, bsdfs, media, em, opt, bopt, sh, vel, g_vertices, adj,
+                                                 v_kind, y, -d_prev, n_s, v_beta, v_medium, v_face, v_depth,
+                                                 y_dot, stats, rng_s)
                     acc = acc + c
                     g_y = g_y + gy
                 if bopt.mode == MODE_REVERSE:

@@ -28,6 +28,7 @@ from .launch import row_chunks, run_tasks
 from .placement import camera_frame, project, world_vertices
 from .render import make_options
 from .scene import Scene
+from .shadows import ShadowTerms, light_velocities
 from .upload import DeviceScene
 
 __all__ = ["BoundaryTerms", "velocities", "moving_sets", "unsupported", "camera_edges", "make_edges",
@@ -57,8 +58,9 @@ def make_edges(arrays: dict[str, np.ndarray], vertex_moves: np.ndarray, device: 
 
 
 def velocities(ds: DeviceScene, name: str, direction) -> dict[int, np.ndarray]:
-    """{id(live array): ∂(live array)/∂π · direction} for the world-space arrays a shape or
-    sensor pose moves: geometry.vertices and geometry.normals (V, 3), camera.frame (4, 3).
+    """{id(live array): ∂(live array)/∂π · direction} for the world-space arrays a shape,
+    sensor or light pose moves: geometry.vertices and geometry.normals (V, 3), camera.frame
+    (4, 3), emitters.position (E, 3) (warp_rte.shadows.light_velocities).
 
     Central differences of the float64 placement maths (warp_rte.placement), step 1e-6: exact for
     translations and vertex offsets (linear), O(1e-12) relative for rotations and fov."""
@@ -69,6 +71,7 @@ def velocities(ds: DeviceScene, name: str, direction) -> dict[int, np.ndarray]:
     G = ds.geometry
     out = {id(G.vertices): np.zeros((len(G.vertices), 3)), id(G.normals): np.zeros((len(G.vertices), 3)),
            id(ds.camera.frame): np.zeros((4, 3))}
+    out.update(light_velocities(ds, name, direction))
     if kind not in ("shape", "sensor") or (kind == "sensor" and obj is not ds.sensor):
         return out
     h = 1e-6
@@ -108,14 +111,10 @@ def moving_sets(scene: Scene, ds: DeviceScene, params) -> tuple[np.ndarray, int,
 
 
 def unsupported(scene: Scene, params) -> list[str]:
-    """Geometric parameters whose boundary terms are not implemented: point and spot light
-    poses (their hard shadows are discontinuities that are not projections of edges)."""
-    bad = []
-    for name in params:
-        kind, obj, field = scene.params.entry(name)
-        if kind == "emitter" and field in ("translate", "rotate"):
-            bad.append(name)
-    return bad
+    """Geometric parameters whose boundary terms are not implemented: none any more (the
+    hard shadows of point and spot lights are warp_rte.shadows'; what those still miss is
+    stated by warp_rte.differentiate._limits_hit)."""
+    return []
 
 
 # --------------------------------------------------------------------------- camera edges
@@ -191,6 +190,7 @@ class _LaunchInputs:
     em_radius: wp.array
     vel: wp.array                # velocities of the world vertices (forward mode)
     cam_vel: wp.array            # velocity of the camera frame (forward mode)
+    light_vel: np.ndarray | None # velocity of the emitters' positions (forward mode)
     adj_flat: np.ndarray | None  # (pixels, 3) image adjoint (reverse mode)
     full_adj: wp.array | None    # the same as a Warp array, for the camera edges
     camera_edges: tuple | None   # _camera_edge_table()
@@ -227,6 +227,7 @@ class BoundaryTerms:
         self.edge_moves = (self.vertex_moves[self.arrays["v0"]] | self.vertex_moves[self.arrays["v1"]]) \
             if n_e else np.zeros(0, np.int32)
         self.stats = np.zeros(1, np.int64)
+        self.shadows = ShadowTerms(ds, params, self.vertex_moves, self.cam_moves, edge_samples)
 
     # ---------------------------------------------------------------- options
     def _bopt(self, mode: int, pixel_begin: int = 0, sample_begin: int = 0) -> K.BoundaryOptions:
@@ -270,7 +271,7 @@ class BoundaryTerms:
                 wp.array(np.asarray(radii, np.float32), dtype=float, device=self.device))
 
     def _anything_moves(self) -> bool:
-        return bool(self.cam_moves or self.vertex_moves.any())
+        return bool(self.cam_moves or self.vertex_moves.any() or self.shadows.active)
 
     # ---------------------------------------------------------------- launches
     def _camera_edge_table(self):
@@ -289,12 +290,14 @@ class BoundaryTerms:
                 wp.array(ccdf, dtype=float, device=dev), ctot)
 
     def _path_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
-        """boundary_path_kernel over pixels [b0, b1) into outputs (image, gV, gF, stats)."""
+        """boundary_path_kernel over pixels [b0, b1) into outputs (image, gV, gF, stats,
+        light adjoints)."""
         ds, dev, n = self.ds, self.device, b1 - b0
         opt = make_options(self.scene, self.sppse, self.seed, b0)
         bopt = self._bopt(mode, pixel_begin=b0)
         a = wp.array(io.adj_flat[b0:b1] if io.adj_flat is not None else np.zeros((n, 3), np.float32),
                      dtype=wp.vec3, device=dev)
+        sh, outputs[4] = self.shadows.struct(io.light_vel)
         while True:
             # reverse mode keeps each path's vertices; a path longer than the scratch is
             # counted in stats[1], and the launch runs again with twice as many (same random
@@ -305,8 +308,8 @@ class BoundaryTerms:
             wp.launch(K.boundary_path_kernel, dim=n, device=dev,
                       inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
                               self.edges, self.vmoves_wp, io.em_center, io.em_radius, io.vel, io.cam_vel,
-                              a] + scratch,
-                      outputs=outputs)
+                              a, sh] + scratch,
+                      outputs=outputs[:4])
             if int(outputs[3].numpy()[1]) == 0:
                 return
             bopt.max_vertices *= 2
@@ -314,7 +317,8 @@ class BoundaryTerms:
                 buf.zero_()
 
     def _camera_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
-        """camera_edge_kernel over camera edge samples [b0, b1) into outputs (image, gV, gF, stats)."""
+        """camera_edge_kernel over camera edge samples [b0, b1) into outputs (image, gV, gF, stats,
+        light adjoints (unused))."""
         ds, dev = self.ds, self.device
         opt = make_options(self.scene, 1, self.seed, 0)
         bopt = self._bopt(mode, sample_begin=b0)
@@ -322,13 +326,22 @@ class BoundaryTerms:
         wp.launch(K.camera_edge_kernel, dim=b1 - b0, device=dev,
                   inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
                           *io.camera_edges, io.vel, io.cam_vel, a],
-                  outputs=outputs)
+                  outputs=outputs[:4])
+
+    def _shadow_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
+        """warp_rte.shadows' camera term over samples [b0, b1) into outputs (image, gV, gF,
+        stats, light adjoints)."""
+        bopt = self._bopt(mode, sample_begin=b0)
+        sh, outputs[4] = self.shadows.struct(io.light_vel)
+        self.shadows.launch_camera(bopt, b1 - b0, sh, io.vel, io.cam_vel, io.full_adj, outputs[:4])
 
     def _run(self, mode: int, vel: np.ndarray | None, cam_vel: np.ndarray | None,
-             adj: np.ndarray | None):
-        """Both terms; forward: returns the (H, W, 3) image; reverse: (gV (V,3), gF (4,3))."""
+             adj: np.ndarray | None, light_vel: np.ndarray | None = None):
+        """All terms; forward: returns the (H, W, 3) image; reverse: (gV (V,3), gF (4,3),
+        gL (E,3), the adjoint of the emitters' positions)."""
         ds, dev = self.ds, self.device
         kernel_cache.load(K, dev)      # once, before the threads launch its kernels
+        self.shadows.load()
         nV = len(ds.geometry.vertices)
         zeros_v = np.zeros((nV, 3), np.float32)
         adj_flat = None if adj is None else np.ascontiguousarray(adj.reshape(-1, 3), np.float32)
@@ -341,12 +354,16 @@ class BoundaryTerms:
             if cam_table is not None:
                 n_cam = self.sppe * self.W * self.H
                 tasks += [("camera", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
+        if self.shadows.active and "camera" in self.terms and self.sppe > 0:
+            n_cam = self.sppe * self.W * self.H
+            tasks += [("shadow", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
         em_center, em_radius = self._emitter_spheres(ds.geometry.vertices.numpy().astype(np.float64))
         io = _LaunchInputs(
             em_center=em_center, em_radius=em_radius,
             vel=wp.array((vel if vel is not None else zeros_v).astype(np.float32), dtype=wp.vec3, device=dev),
             cam_vel=wp.array((cam_vel if cam_vel is not None else np.zeros((4, 3))).astype(np.float32),
                              dtype=wp.vec3, device=dev),
+            light_vel=light_vel,
             adj_flat=adj_flat,
             full_adj=None if adj_flat is None else wp.array(adj_flat, dtype=wp.vec3, device=dev),
             camera_edges=cam_table)
@@ -355,18 +372,20 @@ class BoundaryTerms:
             kind, b0, b1 = task
             outputs = [wp.zeros(b1 - b0 if kind == "path" else self.H * self.W, dtype=wp.vec3, device=dev),
                        wp.zeros(nV, dtype=wp.vec3, device=dev), wp.zeros(4, dtype=wp.vec3, device=dev),
-                       wp.zeros(2, dtype=int, device=dev)]
-            (self._path_chunk if kind == "path" else self._camera_chunk)(mode, b0, b1, io, outputs)
-            out, gV, gF, st = outputs
-            return (out.numpy() if mode == K.MODE_FORWARD else None,
-                    gV.numpy() if mode == K.MODE_REVERSE else None,
-                    gF.numpy() if mode == K.MODE_REVERSE else None, int(st.numpy()[0]))
+                       wp.zeros(2, dtype=int, device=dev), None]
+            {"path": self._path_chunk, "camera": self._camera_chunk,
+             "shadow": self._shadow_chunk}[kind](mode, b0, b1, io, outputs)
+            out, gV, gF, st, gL = outputs
+            rev = mode == K.MODE_REVERSE
+            return (None if rev else out.numpy(), gV.numpy() if rev else None, gF.numpy() if rev else None,
+                    gL.numpy() if rev and gL is not None else None, int(st.numpy()[0]))
 
         results = run_tasks(work, tasks, self.threads, desc="boundary")
         image = np.zeros((self.H * self.W, 3), np.float64)
         gV_tot = np.zeros((nV, 3), np.float64)
         gF_tot = np.zeros((4, 3), np.float64)
-        for (kind, b0, b1), (res, gV, gF, st) in zip(tasks, results):   # task order: deterministic sums
+        gL_tot = np.zeros((len(ds.emitters.position), 3), np.float64)
+        for (kind, b0, b1), (res, gV, gF, gL, st) in zip(tasks, results):   # task order: deterministic sums
             self.stats[0] += st
             if mode == K.MODE_FORWARD:
                 if kind == "path":
@@ -376,9 +395,11 @@ class BoundaryTerms:
             else:
                 gV_tot += gV
                 gF_tot += gF
+                if gL is not None:
+                    gL_tot += gL
         if mode == K.MODE_FORWARD:
             return image.reshape(self.H, self.W, 3).astype(np.float32)
-        return gV_tot, gF_tot
+        return gV_tot, gF_tot, gL_tot
 
     def derivative_image(self, name: str, direction) -> np.ndarray:
         """(H, W, 3): the boundary part of ∂I/∂π · direction."""
@@ -387,14 +408,16 @@ class BoundaryTerms:
     def derivative_image_from(self, vel: dict[int, np.ndarray]) -> np.ndarray:
         """The same, for the velocities `velocities()` returned."""
         return self._run(K.MODE_FORWARD, vel[id(self.ds.geometry.vertices)],
-                         vel[id(self.ds.camera.frame)], None)
+                         vel[id(self.ds.camera.frame)], None, vel.get(id(self.ds.emitters.position)))
 
     def adjoints(self, image_adjoint: np.ndarray) -> dict[int, np.ndarray]:
-        """{id(live array): adjoint} for geometry.vertices and camera.frame."""
-        gV, gF = self._run(K.MODE_REVERSE, None, None, image_adjoint)
+        """{id(live array): adjoint} for geometry.vertices, camera.frame and emitters.position."""
+        gV, gF, gL = self._run(K.MODE_REVERSE, None, None, image_adjoint)
         out = {}
         if self.ds.geometry.vertices.requires_grad:
             out[id(self.ds.geometry.vertices)] = gV.astype(np.float32)
         if self.ds.camera.frame.requires_grad:
             out[id(self.ds.camera.frame)] = gF.astype(np.float32)
+        if self.ds.emitters.position.requires_grad:
+            out[id(self.ds.emitters.position)] = gL.astype(np.float32)
         return out

@@ -58,18 +58,15 @@ def _is_geometric(scene: Scene, name: str) -> bool:
 def _check_boundary(scene: Scene, names: Iterable[str], boundary: bool) -> list[str]:
     """The geometric names among `names` (those with boundary terms, when `boundary`).
 
-    Raises for the poses of point and spot lights with boundary=True: their hard shadows
-    move discontinuities that are not projections of mesh edges, which warp_rte.boundary
-    does not sample."""
+    Warns, naming each limit, where the boundary terms of this scene still miss something
+    (`_limits_hit`)."""
     names = list(names)
     if not boundary:
         return []
     bad = unsupported_boundary(scene, names)
     if bad:
-        raise ValueError(
-            f"boundary=True for {bad}: the boundary terms of a moving point or spot light (its "
-            "hard shadow edges) are not available in this version; pass boundary=False for the "
-            "interior term (A) alone (it misses the derivative along those shadow edges)")
+        raise ValueError(f"boundary=True for {bad}: no boundary terms for these parameters; "
+                         "pass boundary=False for the interior term (A) alone")
     geometric = [n for n in names if _is_geometric(scene, n)]
     if geometric:
         for limit in _limits_hit(scene):
@@ -81,10 +78,12 @@ def _limits_hit(scene: Scene) -> list[str]:
     """What the derivatives of moving geometry still miss in this scene (README, "Not
     covered"), one sentence each; empty where nothing is missed."""
     out = []
-    if any(e.type in ("point", "spot") for e in scene.emitters):
-        out.append("the hard shadows of point and spot lights are discontinuities that are "
-                   "not projections of mesh edges; their motion is not included (area lights "
-                   "and the environment are)")
+    has_media = (any(sh.interior is not None or sh.exterior is not None for sh in scene.shapes)
+                 or any(getattr(s, "medium", None) is not None for s in scene.sensors))
+    if has_media and any(e.type in ("point", "spot") for e in scene.emitters):
+        out.append("the shadow volumes of point and spot lights inside media (where next-event "
+                   "estimation at medium vertices jumps along a ray) have no boundary term; "
+                   "shadow lines on surfaces are covered (warp_rte.shadows)")
     smooth = sorted({sh.bsdf.id for sh in scene.shapes
                      if sh.bsdf is not None and sh.bsdf.type in ("dielectric", "conductor")})
     if smooth:
