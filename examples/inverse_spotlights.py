@@ -17,9 +17,7 @@ cutoff 35, beam 18. Start: both pointing straight down, grey (15, 15, 15), cutof
 
 boundary=False is exact here: nothing occludes the lights, so turning a spot or changing its
 colour or falloff moves no shadow or silhouette (the spot profile is continuous in angle), and
-the boundary terms (B) and (C) vanish. The flag is needed all the same: the boundary terms
-do not cover the hard shadows of point and spot lights, so warp_rte.gradient refuses
-boundary=True for their poses.
+the boundary terms (B) and (C) vanish, and boundary=False skips their cost.
 
 Each `step()` is one Adam iteration with a fresh seed (seed + k); it continues the run from
 its checkpoint (`optim.solve(..., resume=True)`), so the loop below is the same run as one long

@@ -298,14 +298,16 @@ def test_grazing_configurations_give_finite_derivatives(case):
     assert np.all(np.isfinite(img)) and bt.stats[0] == 0
 
 
-def test_point_light_poses_refused_and_warned():
+def test_point_light_poses_accepted_without_warning():
+    """Point light shadows have their boundary term (warp_rte.shadows, tests/test_point_shadows.py):
+    neither the light's pose nor a moving occluder raises or warns in a scene without media."""
     spec = s3_dict(OBJ_BOX, res=8)
     spec["spot"] = {"type": "point", "position": [0, 0, 3], "intensity": 5.0}
     scene = wr.load_dict(spec)
     pid = [e.id for e in scene.emitters if e.type == "point"][0]
-    with pytest.raises(ValueError, match="point or spot"):
-        wr.derivative_image(scene, f"{pid}.translate", direction=(1, 0, 0), spp=1)
-    with pytest.warns(UserWarning, match="point and spot"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        wr.derivative_image(scene, f"{pid}.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
         wr.derivative_image(scene, "occluder.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -350,15 +350,15 @@ def test_checkpoint_resume_exact_on_fake(fake, tmp_path):
 
 
 def test_objective_errors_are_not_nlopt_errors():
-    """boundary=True for a point light's position (its hard shadows are not mesh edges, so
-    the boundary terms refuse it): the gradient's own ValueError comes out."""
+    """More camera edge samples than the kernels' 32-bit indices hold (sppe · pixels past
+    2^31 - 1): the gradient's own ValueError comes out."""
     scene = wr.load_dict({"type": "scene",
                           "camera": {"type": "perspective", "film": {"type": "hdrfilm", "width": 4, "height": 4}},
                           "floor": {"type": "rectangle", "to_world": {"translate": [0, 0, 3]}},
                           "bulb": {"type": "point", "position": [0, 0, 1], "intensity": 1.0}})
     p = optim.InverseProblem(scene, {"camera": np.zeros((4, 4, 3))},
-                             {"bulb.translate": (-0.1, 0.1)}, spp=1, boundary=True)
-    with pytest.raises(ValueError, match="boundary=True for"):
+                             {"bulb.translate": (-0.1, 0.1)}, spp=1, boundary=True, sppe=2 ** 30)
+    with pytest.raises(ValueError, match="camera edge samples"):
         optim.solve(p, method="LD_MMA", max_iter=3, progress=False)
 
 

@@ -20,6 +20,7 @@ import warp_rte as wr
 from warp_rte.kernels import shadows as S
 from warp_rte.kernels.camera import Camera
 from warp_rte.kernels.boundary import project
+from warp_rte.boundary import BoundaryTerms, velocities
 from warp_rte.upload import DeviceScene
 
 RNG = np.random.default_rng(7)
@@ -246,3 +247,154 @@ def test_film_jacobian_and_film_measure_weight():
     grad = np.stack([(phi_at(u0 + hu * e) - phi_at(u0 - hu * e)) / (2 * hu) for e in np.eye(2)], 1)
     fd = np.linalg.norm(du, axis=1) / np.linalg.norm(grad, axis=1)
     np.testing.assert_allclose(ours, fd, rtol=2e-3)
+
+
+# --------------------------------------------------------------------------- against FD
+def spot_shadow(res=16, max_depth=2):
+    """A cube's shadow under a spot light on a diffuse floor, seen from above."""
+    return wr.load_dict({
+        "type": "scene", "integrator": {"type": "path", "max_depth": max_depth},
+        "camera": {"type": "perspective", "fov": 45,
+                   "to_world": {"lookat": {"origin": [0, -3.0, 3.5], "target": [0, 0, 0], "up": [0, 0, 1]}},
+                   "film": {"type": "hdrfilm", "width": res, "height": res}},
+        "floor": {"type": "rectangle", "to_world": {"scale": [3, 3, 1]},
+                  "bsdf": {"type": "diffuse", "reflectance": 0.6}},
+        "occluder": {"type": "cube", "to_world": [{"scale": [0.3, 0.3, 0.3]}, {"translate": [0.1, 0, 0.8]}],
+                     "bsdf": {"type": "diffuse", "reflectance": 0.5}},
+        "light": {"type": "spot", "intensity": 20.0, "cutoff_angle": 50, "beam_width": 35,
+                  "to_world": {"lookat": {"origin": [0.3, 0.2, 2.5], "target": [0, 0, 0], "up": [0, 1, 0]}}}})
+
+
+def wall_shadow(res=16):
+    """The same kind of shadow next to a diffuse wall, max_depth 3: the wall and the floor
+    also see the floor's shadow lines after one bounce (the term at path vertices)."""
+    return wr.load_dict({
+        "type": "scene", "integrator": {"type": "path", "max_depth": 3},
+        "camera": {"type": "perspective", "fov": 50,
+                   "to_world": {"lookat": {"origin": [0, -3.5, 1.2], "target": [0, 1.0, 0.8], "up": [0, 0, 1]}},
+                   "film": {"type": "hdrfilm", "width": res, "height": res}},
+        "floor": {"type": "rectangle", "to_world": {"scale": [3, 3, 1]},
+                  "bsdf": {"type": "diffuse", "reflectance": 0.8}},
+        "wall": {"type": "rectangle", "to_world": [{"scale": [3, 1.5, 1]}, {"rotate": {"axis": [1, 0, 0], "angle": 90}},
+                                                   {"translate": [0, 1.2, 1.5]}],
+                 "bsdf": {"type": "diffuse", "reflectance": 0.8}},
+        "occluder": {"type": "cube", "to_world": [{"scale": [0.3, 0.3, 0.3]}, {"translate": [0.0, 0.4, 0.7]}],
+                     "bsdf": {"type": "diffuse", "reflectance": 0.5}},
+        "light": {"type": "spot", "intensity": 20.0, "cutoff_angle": 60, "beam_width": 45,
+                  "to_world": {"lookat": {"origin": [0.2, 0.0, 2.2], "target": [0, 0.4, 0], "up": [0, 1, 0]}}}})
+
+
+def fd_stats(scene, name, d, h, spp, seeds, tile):
+    """(image sums, tile sums) of central differences, channel 0, common random numbers."""
+    v0 = np.asarray(scene.params[name], np.float64).copy()
+    sums, tiles = [], []
+    try:
+        for s in seeds:
+            scene.params[name] = v0 + h * d
+            ip = wr.render(scene, spp=spp, seed=s)[..., 0].astype(np.float64)
+            scene.params[name] = v0 - h * d
+            im = wr.render(scene, spp=spp, seed=s)[..., 0].astype(np.float64)
+            img = (ip - im) / (2 * h)
+            sums.append(img.sum())
+            tiles.append(_tiles(img, tile))
+    finally:
+        scene.params[name] = v0
+    return np.array(sums), np.array(tiles)
+
+
+def our_stats(scene, name, d, seeds, tile, **kw):
+    sums, tiles = [], []
+    for s in seeds:
+        img = wr.derivative_image(scene, name, direction=d, seed=s, **kw)[..., 0].astype(np.float64)
+        sums.append(img.sum())
+        tiles.append(_tiles(img, tile))
+    return np.array(sums), np.array(tiles)
+
+
+def _tiles(img, tile):
+    H, W = img.shape
+    return img.reshape(H // tile, tile, W // tile, tile).sum(axis=(1, 3)).ravel()
+
+
+def _z(a, b):
+    """z-scores of mean(a) - mean(b) (last axis: quantities) from per-seed standard errors."""
+    se2 = a.var(axis=0, ddof=1) / len(a) + b.var(axis=0, ddof=1) / len(b)
+    return (a.mean(axis=0) - b.mean(axis=0)) / np.sqrt(se2 + 1e-30)
+
+
+def _report(label, ours, fd):
+    print(f"{label}: ours {ours[0].mean():.3f} ± {ours[0].std(ddof=1) / np.sqrt(len(ours[0])):.3f}, "
+          f"FD {fd[0].mean():.3f} ± {fd[0].std(ddof=1) / np.sqrt(len(fd[0])):.3f}, z = {_z(ours[0], fd[0]):.2f}; "
+          f"tiles z = {np.round(_z(ours[1], fd[1]), 2).tolist()}")
+
+
+# light: down toward the cube (the shadow grows) and sideways; occluder: up toward the light
+CASES = [("light.translate", (0.3, 0.0, -1.0)), ("occluder.translate", (0.3, 0.0, 1.0))]
+
+
+@pytest.mark.parametrize("name,direction", CASES)
+def test_spot_shadow_derivative_matches_finite_differences(name, direction):
+    """∂/∂π of the image sum and of the four 8x8 tiles, with the shadow on the floor seen
+    by the camera; boundary=False (the interior term alone) fails the same comparison."""
+    scene = spot_shadow(16)
+    d = np.asarray(direction, np.float64)
+    fd = fd_stats(scene, name, d, 1e-2, 1024, range(100, 108), 8)
+    ours = our_stats(scene, name, d, range(8), 8, spp=4, sppe=64, sppse=2)
+    _report(name, ours, fd)
+    assert abs(_z(ours[0], fd[0])) < 4.0
+    assert np.all(np.abs(_z(ours[1], fd[1])) < 4.0)
+    interior = our_stats(scene, name, d, range(4), 8, spp=4, boundary=False)
+    _report(name + ", boundary=False", interior, fd)
+    assert abs(_z(interior[0], fd[0])) > 6.0 or np.abs(_z(interior[1], fd[1])).max() > 6.0
+
+
+@pytest.mark.parametrize("name,direction", CASES)
+def test_shadow_seen_after_a_bounce_matches_finite_differences(name, direction):
+    """The wall scene at max_depth 3: the floor's shadow lines are also seen from the wall
+    and the floor after a bounce (the term at path vertices, measured here on its own)."""
+    scene = wall_shadow(16)
+    d = np.asarray(direction, np.float64)
+    fd = fd_stats(scene, name, d, 5e-3, 1024, range(100, 108), 8)
+    ours = our_stats(scene, name, d, range(8), 8, spp=8, sppe=32, sppse=16)
+    _report(name, ours, fd)
+    assert abs(_z(ours[0], fd[0])) < 4.0
+    assert np.all(np.abs(_z(ours[1], fd[1])) < 4.0)
+    ds = DeviceScene(scene, grad_params={name})
+    ds.place()
+    part = np.array([BoundaryTerms(ds, [name], s, 32, 16, 1, terms=("shadow_vertex",))
+                     .derivative_image_from(velocities(ds, name, d))[..., 0].sum() for s in range(8)])
+    print(f"{name}: the term at path vertices {part.mean():.3f} ± {part.std(ddof=1) / np.sqrt(8):.3f}")
+    assert abs(part.mean()) > 4.0 * part.std(ddof=1) / np.sqrt(8), "the term at path vertices should not vanish here"
+
+
+@pytest.mark.parametrize("name,direction", CASES)
+def test_gradient_equals_adjoint_weighted_derivative_image(name, direction):
+    """Reverse (gradient) and forward (derivative_image) mode run the same shadow samples,
+    at the camera and at path vertices: gradient·direction = Σ adjoint · derivative image."""
+    scene = wall_shadow(8)
+    adj = np.random.default_rng(2).random((8, 8, 3)).astype(np.float32)
+    g = wr.gradient(scene, adj, [name], spp=2, seed=5, sppe=8, sppse=4)[name]
+    img = wr.derivative_image(scene, name, direction=direction, spp=2, seed=5, sppe=8, sppse=4)
+    lhs = float(np.sum(np.asarray(g) * np.asarray(direction)))
+    assert np.isclose(lhs, float(np.sum(adj * img)), rtol=1e-4, atol=1e-5), (lhs, float(np.sum(adj * img)))
+
+
+def test_light_poses_are_accepted_and_media_warn():
+    """No error for the poses of point and spot lights with boundary=True, and no warning
+    without media; with a medium in the scene, the missing shadow volumes are named."""
+    scene = spot_shadow(8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        wr.derivative_image(scene, "light.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
+        wr.derivative_image(scene, "light.rotate", direction=(0.1, 0, 0), spp=1, sppe=1, sppse=1)
+        wr.derivative_image(scene, "occluder.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
+    fog = wr.load_dict({
+        "type": "scene", "integrator": {"type": "volpath", "max_depth": 3},
+        "camera": {"type": "perspective", "film": {"type": "hdrfilm", "width": 4, "height": 4},
+                   "to_world": {"lookat": {"origin": [0, -3, 3], "target": [0, 0, 0], "up": [0, 0, 1]}}},
+        "floor": {"type": "rectangle", "bsdf": {"type": "diffuse"}},
+        "box": {"type": "cube", "to_world": {"scale": [0.5, 0.5, 0.5]}, "bsdf": {"type": "null"},
+                "interior": {"type": "homogeneous", "sigma_t": 1.0, "albedo": 0.5}},
+        "light": {"type": "point", "position": [0, 0, 2], "intensity": 5.0}})
+    with pytest.warns(UserWarning, match="shadow volumes of point and spot lights inside media"):
+        wr.derivative_image(fog, "light.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)

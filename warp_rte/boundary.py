@@ -202,7 +202,9 @@ class BoundaryTerms:
     sppe: camera edge samples per pixel (sppe · W · H in all); sppse: camera paths per pixel
     whose vertices sample edges (and term (C)); edge_samples: edge samples per vertex.
     terms: any of "camera", "vertex" (= "surface" + "medium": term (B) at surface and at
-    medium vertices), "C"; for measuring what each part is worth.
+    medium vertices), "C"; for measuring what each part is worth. The shadow lines of
+    point and spot lights (warp_rte.shadows) come with "camera" and "vertex", or alone as
+    "shadow_camera" and "shadow_vertex".
     """
 
     def __init__(self, ds: DeviceScene, params, seed: int, sppe: int, sppse: int,
@@ -298,6 +300,8 @@ class BoundaryTerms:
         a = wp.array(io.adj_flat[b0:b1] if io.adj_flat is not None else np.zeros((n, 3), np.float32),
                      dtype=wp.vec3, device=dev)
         sh, outputs[4] = self.shadows.struct(io.light_vel)
+        if not self.terms & {"vertex", "surface", "medium", "shadow_vertex"}:
+            sh.count = 0
         while True:
             # reverse mode keeps each path's vertices; a path longer than the scratch is
             # counted in stats[1], and the launch runs again with twice as many (same random
@@ -346,7 +350,8 @@ class BoundaryTerms:
         zeros_v = np.zeros((nV, 3), np.float32)
         adj_flat = None if adj is None else np.ascontiguousarray(adj.reshape(-1, 3), np.float32)
         tasks = []
-        if self._anything_moves() and self.terms & {"vertex", "surface", "medium", "C"} and self.sppse > 0:
+        if self._anything_moves() and self.terms & {"vertex", "surface", "medium", "C", "shadow_vertex"} \
+                and self.sppse > 0:
             tasks += [("path", r0 * self.W, r1 * self.W) for r0, r1 in row_chunks(self.H)]
         cam_table = None
         if self._anything_moves() and "camera" in self.terms and self.sppe > 0:
@@ -354,7 +359,7 @@ class BoundaryTerms:
             if cam_table is not None:
                 n_cam = self.sppe * self.W * self.H
                 tasks += [("camera", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
-        if self.shadows.active and "camera" in self.terms and self.sppe > 0:
+        if self.shadows.active and self.terms & {"camera", "shadow_camera"} and self.sppe > 0:
             n_cam = self.sppe * self.W * self.H
             tasks += [("shadow", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
         em_center, em_radius = self._emitter_spheres(ds.geometry.vertices.numpy().astype(np.float64))

@@ -42,13 +42,20 @@ def moving_lights(scene: Scene, params) -> list[int]:
 
 def light_velocities(ds: DeviceScene, name: str, direction) -> dict[int, np.ndarray]:
     """{id(emitters.position): (E, 3) ∂position/∂π · direction}: the translate of a point or
-    spot light moves its position one for one; a rotation moves only its beam."""
+    spot light moves its position one for one; a rotation moves only its beam.
+
+    For a translate, the emitters' frame, cut-off and beam width do not move: their zero
+    velocities are included too, so that derivative_image can dot the interior adjoints
+    with velocities instead of running the setup tape pixel by pixel."""
     E = ds.emitters
-    out = np.zeros((len(E.position), 3))
+    out = {id(E.position): np.zeros((len(E.position), 3))}
     kind, obj, field = ds.scene.params.entry(name)
     if kind == "emitter" and field == "translate" and obj.type in ("point", "spot"):
-        out[_index(ds.scene.emitters, obj)] = np.asarray(direction, np.float64).reshape(3)
-    return {id(E.position): out}
+        out[id(E.position)][_index(ds.scene.emitters, obj)] = np.asarray(direction, np.float64).reshape(3)
+        out[id(E.frame)] = np.zeros((len(E.frame), 3, 3))
+        out[id(E.cutoff)] = np.zeros(len(E.cutoff))
+        out[id(E.beam_width)] = np.zeros(len(E.beam_width))
+    return out
 
 
 def shadow_table(ds: DeviceScene, arrays: dict[str, np.ndarray]):
