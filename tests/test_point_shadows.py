@@ -332,10 +332,12 @@ def _report(label, ours, fd):
 CASES = [("light.translate", (0.3, 0.0, -1.0)), ("occluder.translate", (0.3, 0.0, 1.0))]
 
 
-@pytest.mark.parametrize("name,direction", CASES)
+@pytest.mark.parametrize("name,direction", CASES + [("camera.translate", (0.3, 0.2, 0.5)),
+                                                    ("floor.translate", (0.0, 0.0, 1.0))])
 def test_spot_shadow_derivative_matches_finite_differences(name, direction):
     """∂/∂π of the image sum and of the four 8x8 tiles, with the shadow on the floor seen
-    by the camera; boundary=False (the interior term alone) fails the same comparison."""
+    by the camera, for the light's, the occluder's, the camera's and the receiver's motion;
+    boundary=False (the interior term alone) fails the same comparison."""
     scene = spot_shadow(16)
     d = np.asarray(direction, np.float64)
     fd = fd_stats(scene, name, d, 1e-2, 1024, range(100, 108), 8)
