@@ -59,6 +59,8 @@ from .geometry import Geometry, face_normal, find_face, medium_after, ray_triang
 from .media import STUCK_CROSSINGS, WALK_REACHED, WALK_SURFACE, Media, albedo_at, mean3, sigma_t_at, walk
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local
+from .tangents import (camera_ray_adjoint, camera_ray_tangent, finite3, hit_adjoint, hit_tangent, light_flow,
+                       light_flow_adjoint, project_adjoint, project_tangent)
 from .volpath import (VERTEX_ESCAPED, VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, Options, bounce,
                       medium_nee, radiance)
 
@@ -89,168 +91,6 @@ class BoundaryOptions:
     light_frac: float       # share of edge samples guided toward the emitters' cones
     max_vertices: int       # reverse mode: scratch entries a thread (a longer path is
                             # counted in stats[1]; the host runs it again with more)
-
-
-# ----------------------------------------------------------------------------- tangents
-@wp.func
-def camera_ray_parts(cam: Camera, x: float, y: float):
-    """camera_ray's intermediate values at film point (x, y): (sx, sy) in [-1, 1], the
-    unnormalised direction's length lw and the unit direction d."""
-    sx = 2.0 * x / float(cam.width) - 1.0
-    sy = 1.0 - 2.0 * y / float(cam.height)
-    w = cam.frame[3] + sx * cam.frame[1] + sy * cam.frame[2]
-    lw = wp.length(w)
-    return sx, sy, lw, w / lw
-
-
-@wp.func
-def camera_ray_tangent(cam: Camera, cam_vel: wp.array(dtype=wp.vec3), x: float, y: float):
-    """Tangents (ȯ, ḋ) of camera_ray(cam, x, y) for the frame velocity cam_vel (4,)."""
-    f = cam.frame[3]
-    sx, sy, lw, d = camera_ray_parts(cam, x, y)
-    w_dot = cam_vel[3] + sx * cam_vel[1] + sy * cam_vel[2]
-    d_dot = (w_dot - d * wp.dot(d, w_dot)) / lw
-    df = wp.dot(d, f)
-    c = cam.near_clip / df
-    c_dot = -cam.near_clip * (wp.dot(d_dot, f) + wp.dot(d, cam_vel[3])) / (df * df)
-    o_dot = cam_vel[0] + c_dot * d + c * d_dot
-    return o_dot, d_dot
-
-
-@wp.func
-def camera_ray_adjoint(cam: Camera, g_frame: wp.array(dtype=wp.vec3), x: float, y: float,
-                       g_o: wp.vec3, g_d: wp.vec3):
-    """Reverse of camera_ray: adds the frame's adjoint for adjoints (g_o, g_d) of (o, d)."""
-    f = cam.frame[3]
-    sx, sy, lw, d = camera_ray_parts(cam, x, y)
-    df = wp.dot(d, f)
-    c = cam.near_clip / df
-    g_c = wp.dot(g_o, d)
-    gd = g_d + c * g_o
-    g_df = -g_c * cam.near_clip / (df * df)
-    gd = gd + g_df * f
-    g_f = g_df * d
-    g_w = (gd - d * wp.dot(d, gd)) / lw
-    wp.atomic_add(g_frame, 0, g_o)
-    wp.atomic_add(g_frame, 1, sx * g_w)
-    wp.atomic_add(g_frame, 2, sy * g_w)
-    wp.atomic_add(g_frame, 3, g_f + g_w)
-
-
-@wp.func
-def hit_tangent(o: wp.vec3, d: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3, t: float,
-                o_dot: wp.vec3, d_dot: wp.vec3, a_dot: wp.vec3, b_dot: wp.vec3, c_dot: wp.vec3):
-    """Tangents (ṫ, ẋ) of the hit x = o + t d on the plane of triangle (a, b, c)."""
-    e1 = b - a
-    e2 = c - a
-    n = wp.cross(e1, e2)
-    n_dot = wp.cross(b_dot - a_dot, e2) + wp.cross(e1, c_dot - a_dot)
-    nd = wp.dot(n, d)
-    t_dot = (wp.dot(n_dot, a - o) + wp.dot(n, a_dot - o_dot) - t * (wp.dot(n_dot, d) + wp.dot(n, d_dot))) / nd
-    return t_dot, o_dot + t_dot * d + t * d_dot
-
-
-@wp.func
-def hit_adjoint(geo: Geometry, g_vertices: wp.array(dtype=wp.vec3), face: int,
-                o: wp.vec3, d: wp.vec3, t: float, g_x: wp.vec3, g_t_extra: float):
-    """Reverse of hit_tangent: adjoints of the face's vertices are added to g_vertices;
-    returns the adjoints (g_o, g_d) of the ray."""
-    ia = geo.indices[3 * face + 0]
-    ib = geo.indices[3 * face + 1]
-    ic = geo.indices[3 * face + 2]
-    a = geo.vertices[ia]
-    b = geo.vertices[ib]
-    c = geo.vertices[ic]
-    e1 = b - a
-    e2 = c - a
-    n = wp.cross(e1, e2)
-    nd = wp.dot(n, d)
-    g_t = g_t_extra + wp.dot(g_x, d)
-    g_o = g_x
-    g_d = t * g_x
-    k = g_t / nd
-    g_n = k * (a - o - t * d)
-    g_a = k * n
-    g_o = g_o - k * n
-    g_d = g_d - (k * t) * n
-    g_e1 = wp.cross(e2, g_n)
-    g_e2 = wp.cross(g_n, e1)
-    wp.atomic_add(g_vertices, ia, g_a - g_e1 - g_e2)
-    wp.atomic_add(g_vertices, ib, g_e1)
-    wp.atomic_add(g_vertices, ic, g_e2)
-    return g_o, g_d
-
-
-@wp.func
-def project(cam: Camera, p: wp.vec3):
-    """Film position (x, y) of the world point p (pixels; y down), as camera_ray inverts."""
-    v = p - cam.frame[0]
-    lam = wp.dot(v, cam.frame[3])
-    R = cam.frame[1]
-    U = cam.frame[2]
-    sx = wp.dot(v, R) / (lam * wp.dot(R, R))
-    sy = wp.dot(v, U) / (lam * wp.dot(U, U))
-    return wp.vec2((sx + 1.0) * 0.5 * float(cam.width), (1.0 - sy) * 0.5 * float(cam.height))
-
-
-@wp.func
-def project_tangent(cam: Camera, cam_vel: wp.array(dtype=wp.vec3), p: wp.vec3, p_dot: wp.vec3) -> wp.vec2:
-    """Film velocity of project(cam, p) for a moving p and frame."""
-    v = p - cam.frame[0]
-    v_dot = p_dot - cam_vel[0]
-    F3 = cam.frame[3]
-    lam = wp.dot(v, F3)
-    lam_dot = wp.dot(v_dot, F3) + wp.dot(v, cam_vel[3])
-    R = cam.frame[1]
-    R_dot = cam_vel[1]
-    B = lam * wp.dot(R, R)
-    sx = wp.dot(v, R) / B
-    sx_dot = (wp.dot(v_dot, R) + wp.dot(v, R_dot) - sx * (lam_dot * wp.dot(R, R) + 2.0 * lam * wp.dot(R, R_dot))) / B
-    U = cam.frame[2]
-    U_dot = cam_vel[2]
-    B2 = lam * wp.dot(U, U)
-    sy = wp.dot(v, U) / B2
-    sy_dot = (wp.dot(v_dot, U) + wp.dot(v, U_dot) - sy * (lam_dot * wp.dot(U, U) + 2.0 * lam * wp.dot(U, U_dot))) / B2
-    return wp.vec2(sx_dot * 0.5 * float(cam.width), -sy_dot * 0.5 * float(cam.height))
-
-
-@wp.func
-def project_adjoint(cam: Camera, g_frame: wp.array(dtype=wp.vec3), p: wp.vec3, g_q: wp.vec2) -> wp.vec3:
-    """Reverse of project: adds the frame's adjoint, returns the adjoint of p."""
-    v = p - cam.frame[0]
-    F3 = cam.frame[3]
-    lam = wp.dot(v, F3)
-    R = cam.frame[1]
-    U = cam.frame[2]
-    B = lam * wp.dot(R, R)
-    sx = wp.dot(v, R) / B
-    B2 = lam * wp.dot(U, U)
-    sy = wp.dot(v, U) / B2
-    g_sx = g_q[0] * 0.5 * float(cam.width)
-    g_sy = -g_q[1] * 0.5 * float(cam.height)
-    gA = g_sx / B
-    gB = -g_sx * sx / B
-    gA2 = g_sy / B2
-    gB2 = -g_sy * sy / B2
-    g_v = gA * R + gA2 * U
-    g_R = gA * v + (gB * lam * 2.0) * R
-    g_U = gA2 * v + (gB2 * lam * 2.0) * U
-    g_lam = gB * wp.dot(R, R) + gB2 * wp.dot(U, U)
-    g_v = g_v + g_lam * F3
-    wp.atomic_add(g_frame, 0, -g_v)
-    wp.atomic_add(g_frame, 1, g_R)
-    wp.atomic_add(g_frame, 2, g_U)
-    wp.atomic_add(g_frame, 3, g_lam * v)
-    return g_v
-
-
-@wp.func
-def finite3(v: wp.vec3) -> int:
-    ok = int(1)
-    for i in range(3):
-        if not wp.isfinite(v[i]):
-            ok = 0
-    return ok
 
 
 # ----------------------------------------------------------------------------- edge choice
@@ -464,21 +304,6 @@ def scatter_value(geo: Geometry, bsdfs: BSDFs, media: Media, kind: int, face: in
         return bsdf_eval(bsdfs, b, wi_loc, wl), bsdf_pdf(bsdfs, b, wi_loc, wl)
     fp = phase_eval(media.phase_type[medium], media.g[medium], wi_view, w)
     return wp.vec3(fp), fp
-
-
-@wp.func
-def light_flow(geo: Geometry, vel: wp.array(dtype=wp.vec3), lface: int, b1: float, b2: float) -> wp.vec3:
-    """Velocity of the light point with barycentrics (b1, b2) on face lface."""
-    return ((1.0 - b1 - b2) * vel[geo.indices[3 * lface + 0]] + b1 * vel[geo.indices[3 * lface + 1]]
-            + b2 * vel[geo.indices[3 * lface + 2]])
-
-
-@wp.func
-def light_flow_adjoint(geo: Geometry, g_vertices: wp.array(dtype=wp.vec3), lface: int,
-                       b1: float, b2: float, g: wp.vec3):
-    wp.atomic_add(g_vertices, geo.indices[3 * lface + 0], (1.0 - b1 - b2) * g)
-    wp.atomic_add(g_vertices, geo.indices[3 * lface + 1], b1 * g)
-    wp.atomic_add(g_vertices, geo.indices[3 * lface + 2], b2 * g)
 
 
 @wp.func

@@ -1,12 +1,12 @@
 """warp_rte.placement (float64 numpy) against the Warp kernels it mirrors:
-kernels/placement.py (place_vertices, place_camera) and kernels/boundary.py's `project`."""
+kernels/placement.py (place_vertices, place_camera) and kernels/tangents.py's `project`."""
 import numpy as np
 import pytest
 import warp as wp
 
 import warp_rte as wr
 from warp_rte import placement
-from warp_rte.kernels import boundary as K
+from warp_rte.kernels import tangents as K
 from warp_rte.kernels.camera import Camera
 from warp_rte.upload import DeviceScene
 

@@ -60,7 +60,7 @@ def camera_frame(sensor: Sensor) -> np.ndarray:
 
 def project(points: np.ndarray, frame: np.ndarray, width: int, height: int) -> np.ndarray:
     """(n, 2) film positions (pixels, y down) of world points (n, 3) seen by the camera
-    `frame` (camera_frame's layout), as kernels/boundary.py `project` computes them. Points
+    `frame` (camera_frame's layout), as kernels/tangents.py `project` computes them. Points
     in the camera's plane give inf or NaN (no warning)."""
     o, R, U, f = frame
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
