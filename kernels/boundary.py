@@ -46,21 +46,30 @@ Terms
   index-matched interfaces the free flight crossed: T [σs Lins(c⁻) - σs Lins(c⁺)] ∂D_c
   (`crossing_terms`), so that moving fog boundaries, and rays from moving vertices or a
   moving camera leaving or entering a fog box, are covered.
+
+Where things are: the tangents and adjoints of the moving points (camera ray, hits,
+projection, light points) in kernels/tangents.py; the choice of an edge point at a vertex
+in kernels/edges.py; here the side paths, the terms as short functions, and the two
+kernels. A kernel reads its velocities and pixel adjoints from, and writes its outputs to,
+one `Linear` struct; a camera path travels as `Segment`s (a ray with its tangents) ending
+at `MovingVertex`es, which term (B) sees as `EdgeVertex`es.
 """
+import warp as wp
 import warp as wp
 
 from .bsdf import BSDFs, bsdf_eval, bsdf_pdf
 from .camera import Camera, camera_ray
 from .constants import (BSDF_CONDUCTOR, BSDF_DIELECTRIC, BSDF_DIFFUSE, BSDF_NULL, BSDF_PHONG,
-                        BSDF_ROUGHCONDUCTOR, MEDIUM_HOMOGENEOUS, PI)
-from .edges import Edges, edge_candidate, subtended_angle
+                        BSDF_ROUGHCONDUCTOR, MEDIUM_HOMOGENEOUS)
+from .edges import Cones, Edges, EdgeView, ArcMixture, arc_mixture, arc_point, edge_endpoints, sample_arc
 from .emitters import Emitters, area_emitter_pdf, environment_pdf
 from .geometry import Geometry, face_normal, find_face, medium_after, ray_triangle, shading_normal
 from .media import STUCK_CROSSINGS, WALK_REACHED, WALK_SURFACE, Media, albedo_at, mean3, sigma_t_at, walk
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local
-from .tangents import (camera_ray_adjoint, camera_ray_tangent, finite3, hit_adjoint, hit_tangent, light_flow,
-                       light_flow_adjoint, project_adjoint, project_tangent)
+from .tangents import (camera_ray_adjoint, camera_ray_tangent, edge_point_adjoint, edge_point_flow, finite3,
+                       hit_adjoint, hit_tangent, light_flow, light_flow_adjoint, project_adjoint,
+                       project_tangent)
 from .volpath import (VERTEX_ESCAPED, VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, Options, bounce,
                       medium_nee, radiance)
 
@@ -93,174 +102,151 @@ class BoundaryOptions:
                             # counted in stats[1]; the host runs it again with more)
 
 
-# ----------------------------------------------------------------------------- edge choice
-@wp.func
-def edge_weight(geo: Geometry, edges: Edges, e: int, y: wp.vec3, y_face: int,
-                include_static: int, use_hemi: int, hemi_n: wp.vec3) -> float:
-    """Selection weight of edge e from y: the angle it subtends, 0 if it cannot contribute
-    (static while nothing else moves, not a candidate, below a one-sided surface, or an edge
-    of y's own face, whose arc lies in that face's plane)."""
-    if include_static == 0 and edges.moves[e] == 0:
-        return 0.0
-    if y_face >= 0 and (edges.f0[e] == y_face or edges.f1[e] == y_face):
-        return 0.0
-    if edge_candidate(geo, edges, e, y) == 0:
-        return 0.0
-    a = geo.vertices[edges.v0[e]]
-    b = geo.vertices[edges.v1[e]]
-    if use_hemi == 1:
-        if wp.dot(a - y, hemi_n) <= 0.0 and wp.dot(b - y, hemi_n) <= 0.0:
-            return 0.0
-    return subtended_angle(a, b, y)
+@wp.struct
+class Linear:
+    """The linear map ℓ that a launch evaluates (forward) or transposes (reverse), and its
+    counters. V: world vertices; the camera frame is (4,), as Camera.frame."""
+    moves: wp.array(dtype=int)            # (V,) 1 where a world vertex moves
+    vel: wp.array(dtype=wp.vec3)          # (V,) forward: the vertices' velocities
+    cam_vel: wp.array(dtype=wp.vec3)      # (4,) forward: the camera frame's velocity
+    adj: wp.array(dtype=wp.vec3)          # reverse: pixel adjoints (path kernel: the launch's
+                                          # pixels; camera edges: all pixels)
+    image: wp.array(dtype=wp.vec3)        # forward: ∂I/∂π·direction, pixels as for adj
+    g_vertices: wp.array(dtype=wp.vec3)   # (V,) reverse: ∂loss/∂(world vertices)
+    g_frame: wp.array(dtype=wp.vec3)      # (4,) reverse: ∂loss/∂(camera frame)
+    stats: wp.array(dtype=int)            # (2,) [0] samples dropped for a non-finite weight,
+                                          # [1] paths longer than the scratch (reverse)
 
 
-@wp.func
-def arc_frame(a: wp.vec3, b: wp.vec3, y: wp.vec3):
-    """The arc of edge (a, b) on the unit sphere around y: directions cos φ â + sin φ ĉ,
-    φ in [0, Θ]. Returns (â, ĉ, Θ, N̂ = unit normal of the plane (y, a, b))."""
-    da = wp.normalize(a - y)
-    db = wp.normalize(b - y)
-    n = wp.normalize(wp.cross(a - y, b - y))
-    theta = wp.atan2(wp.length(wp.cross(da, db)), wp.dot(da, db))
-    c = wp.normalize(wp.cross(n, da))          # in the plane, perpendicular to â, toward b̂
-    return da, c, theta, n
+@wp.struct
+class Scratch:
+    """Reverse mode: the vertices of each thread's current camera path, for the sweep back
+    to the camera. bopt.max_vertices entries a thread: vertex k of thread i at
+    i·max_vertices + k."""
+    o: wp.array(dtype=wp.vec3)      # the ray of the segment that ends at the vertex
+    d: wp.array(dtype=wp.vec3)
+    t: wp.array(dtype=float)        # the vertex's distance along it
+    face: wp.array(dtype=int)       # the vertex's face (surface), -1 (medium), -2 (escaped)
+    g_y: wp.array(dtype=wp.vec3)    # adjoint of its position from term (B) there
+    g_t: wp.array(dtype=float)      # adjoint of t from term (C) at a surface end
+    g_o: wp.array(dtype=wp.vec3)    # adjoints of the ray from term (C) at its crossings
+    g_d: wp.array(dtype=wp.vec3)
 
 
-@wp.func
-def cone_interval(da: wp.vec3, c: wp.vec3, theta: float, y: wp.vec3, center: wp.vec3,
-                  radius: float):
-    """The part [lo, hi] of the arc's φ-range [0, Θ] inside the cone from y around the
-    sphere (center, radius) (lo >= hi: empty). The whole arc if y is inside the sphere."""
-    v = center - y
-    dist = wp.length(v)
-    if radius <= 0.0:
-        return 0.0, 0.0
-    if dist <= radius * 1.0001:
-        return 0.0, theta
-    cl = v / dist
-    s = radius / dist
-    cos_t = wp.sqrt(1.0 - s * s)
-    A = wp.dot(da, cl)
-    B = wp.dot(c, cl)
-    R = wp.sqrt(A * A + B * B)
-    if R <= cos_t:
-        return 0.0, 0.0
-    delta = wp.acos(wp.min(cos_t / R, 1.0))
-    phi0 = wp.atan2(B, A)
-    lo = float(0.0)
-    hi = float(0.0)
-    for k in range(3):
-        shift = float(k - 1) * 2.0 * PI
-        l = wp.max(phi0 - delta + shift, 0.0)
-        h = wp.min(phi0 + delta + shift, theta)
-        if h > l:
-            lo = l
-            hi = h
-    return lo, hi
+@wp.struct
+class CameraEdges:
+    """The candidate edges seen from the camera, (E,), and the CDF that picks them."""
+    v0: wp.array(dtype=int)         # world endpoint indices
+    v1: wp.array(dtype=int)
+    q0: wp.array(dtype=wp.vec2)     # their clipped film segments (pixels)
+    q1: wp.array(dtype=wp.vec2)
+    cdf: wp.array(dtype=float)      # inclusive CDF over the segments' film lengths
+    total_length: float             # their summed film length (pixels)
 
 
-@wp.func
-def edge_light_length(geo: Geometry, edges: Edges, e: int, y: wp.vec3,
-                      em_center: wp.array(dtype=wp.vec3), em_radius: wp.array(dtype=float),
-                      phi: float):
-    """(Σ over emitters of the length of edge e's arc inside the emitter's cone,
-    the number of those cones that hold φ)."""
-    a = geo.vertices[edges.v0[e]]
-    b = geo.vertices[edges.v1[e]]
-    da, c, theta, n = arc_frame(a, b, y)
-    total = float(0.0)
-    hits = int(0)
-    for L in range(em_center.shape[0]):
-        lo, hi = cone_interval(da, c, theta, y, em_center[L], em_radius[L])
-        if hi > lo:
-            total = total + (hi - lo)
-            if phi >= lo and phi <= hi:
-                hits = hits + 1
-    return total, hits
+@wp.struct
+class Segment:
+    """One free flight of a camera path as a function of the parameters (sampling
+    detached): the ray o + t d, its tangents (forward mode) and the path state at its start."""
+    o: wp.vec3
+    d: wp.vec3
+    o_dot: wp.vec3
+    d_dot: wp.vec3
+    moving: int         # 1 if the ray moves (the camera, or a moving surface behind it)
+    face: int           # the face the ray starts on, -1: none
+    medium: int
+    depth: int
+    beta: wp.vec3       # throughput before the free flight, Russian roulette's 1/q applied
 
 
-@wp.func
-def choose_edge(geo: Geometry, edges: Edges, y: wp.vec3, y_face: int, include_static: int,
-                use_hemi: int, hemi_n: wp.vec3, total: float, u: float) -> int:
-    """The edge whose cumulative weight first exceeds u·total (-1 if none)."""
-    target = u * total
-    acc = float(0.0)
-    chosen = int(-1)
-    last = int(-1)
-    for e in range(edges.count):
-        if chosen < 0:
-            w = edge_weight(geo, edges, e, y, y_face, include_static, use_hemi, hemi_n)
-            if w > 0.0:
-                last = e
-                acc = acc + w
-                if acc > target:
-                    chosen = e
-    if chosen < 0:
-        chosen = last
-    return chosen
+@wp.struct
+class MovingVertex:
+    """The vertex that ends a Segment, as `bounce` reports it, with its dependence on the
+    parameters: y = o + t d on the live triangle (surface), at a fixed t (medium)."""
+    kind: int           # VERTEX_SURFACE | VERTEX_MEDIUM | VERTEX_ESCAPED
+    y: wp.vec3
+    beta: wp.vec3       # throughput arriving at y
+    medium: int         # the medium the ray arrived through
+    face: int
+    depth: int
+    n_s: wp.vec3        # shading normal (surface)
+    t: float            # distance along the segment (1e30: escaped)
+    t_dot: float        # forward: ṫ
+    y_dot: wp.vec3      # forward: ẏ, the next segment's ȯ
+    moving: int         # 1 if y moves (its segment, or its face)
+    adj: wp.vec3        # reverse: adjoint of the path's radiance (pixel adjoint / spp)
 
 
-@wp.func
-def choose_light_arc(geo: Geometry, edges: Edges, y: wp.vec3, y_face: int, include_static: int,
-                     use_hemi: int, hemi_n: wp.vec3, em_center: wp.array(dtype=wp.vec3),
-                     em_radius: wp.array(dtype=float), total: float, u: float, u2: float):
-    """An (edge, φ) with density 1/total over the arcs' parts inside the emitters' cones."""
-    target = u * total
-    acc = float(0.0)
-    chosen = int(-1)
-    phi = float(0.0)
-    for e in range(edges.count):
-        if chosen < 0:
-            if edge_weight(geo, edges, e, y, y_face, include_static, use_hemi, hemi_n) > 0.0:
-                a = geo.vertices[edges.v0[e]]
-                b = geo.vertices[edges.v1[e]]
-                da, c, theta, n = arc_frame(a, b, y)
-                for L in range(em_center.shape[0]):
-                    if chosen < 0:
-                        lo, hi = cone_interval(da, c, theta, y, em_center[L], em_radius[L])
-                        if hi > lo:
-                            acc = acc + (hi - lo)
-                            if acc > target:
-                                chosen = e
-                                phi = lo + u2 * (hi - lo)
-    return chosen, phi
+@wp.struct
+class EdgeVertex:
+    """A path vertex as term (B) sees it: how it scatters, and which edges count there."""
+    kind: int
+    y: wp.vec3
+    face: int           # surface: y's face, where the side rays start; -1 in a medium
+    medium: int
+    depth: int
+    beta: wp.vec3
+    bsdf: int
+    frame: wp.mat33     # shading frame (surface)
+    wi_view: wp.vec3    # toward the previous vertex (world)
+    wi_loc: wp.vec3     # the same in the shading frame
+    nee: int            # 1: NEE at y takes its share of the side paths separately
+    y_dot: wp.vec3      # forward: ẏ
+    adj: wp.vec3        # reverse: adjoint of the path's radiance (pixel adjoint / spp)
+    view: EdgeView
 
 
-@wp.func
-def arc_point(a: wp.vec3, b: wp.vec3, y: wp.vec3, phi: float):
-    """The direction at angle φ along the arc of edge (a, b) seen from y, and the edge point
-    there. Returns (ω, N̂ (unit normal of the plane y, a, b), t (p = a + t (b - a)), r = |p - y|)."""
-    da, c, theta, n = arc_frame(a, b, y)
-    w = wp.cos(phi) * da + wp.sin(phi) * c
-    e = b - a
-    den = wp.dot(wp.cross(e, w), n)
-    t = -wp.dot(wp.cross(a - y, w), n) / den
-    t = wp.clamp(t, 0.0, 1.0)
-    p = a + t * e
-    r = wp.length(p - y)
-    return w, n, t, r
+@wp.struct
+class LightHit:
+    """What NEE at y adds along a side ray, and the light point that share is attached to."""
+    value: wp.vec3      # w_NEE · Le · T (RGB)
+    face: int           # the light's face, -1: none
+    r: float            # distance from y to the light point
+    b1: float           # the light point's barycentrics on face
+    b2: float
+
+
+@wp.struct
+class EdgeJump:
+    """An edge sample at y, in the terms of its linear form (vertex_edges):
+    W N̂·(ṗ - ẏ)/r - W_m N̂·(ẋ_m - ẏ)/r_m + W_p N̂·(ẋ_p - ẏ)/r_p, with p = a + t (b - a)
+    the edge point, x_m, x_p the light points of NEE on the two sides (ω ∓ εN̂)."""
+    n: wp.vec3          # N̂, unit normal of the plane (y, a, b)
+    v0: int             # the edge's world vertices (a, b)
+    v1: int
+    t: float
+    r: float            # |p - y|
+    W: wp.vec3          # the side paths' jump, NEE shares included
+    W_m: wp.vec3        # NEE share on the ω - εN̂ side
+    W_p: wp.vec3
+    light_m: LightHit
+    light_p: LightHit
 
 
 # ----------------------------------------------------------------------------- side paths
+@wp.func
+def no_light() -> LightHit:
+    h = LightHit()
+    h.value = wp.vec3(0.0)
+    h.face = -1
+    h.r = 0.0
+    h.b1 = 0.0
+    h.b2 = 0.0
+    return h
+
+
 @wp.func
 def nee_share(geo: Geometry, media: Media, em: Emitters, y: wp.vec3, w: wp.vec3, medium: int,
               o_face: int, pdf_scatter: float, rng: wp.uint32):
     """What next-event estimation at y adds for direction w: w_NEE · Le · T of the first
     non-null surface along w if it is an emitter facing y (or of the environment).
-
-    Returns (value RGB, light face or -1, light point, distance to it, barycentrics b1, b2,
-    rng)."""
+    Returns (LightHit, rng)."""
     outcome, face, t, m, logw, rng = walk(geo, media, y, w, medium, o_face, 1.0e30, 0, rng)
-    value = wp.vec3(0.0)
-    lface = int(-1)
-    xl = y
-    rl = float(0.0)
-    b1 = float(0.0)
-    b2 = float(0.0)
+    hit = no_light()
     T = wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
     if outcome == WALK_REACHED:
         if em.env >= 0:
-            value = wp.cw_mul(T, em.radiance[em.env]) * power_heuristic(environment_pdf(em), pdf_scatter)
+            hit.value = wp.cw_mul(T, em.radiance[em.env]) * power_heuristic(environment_pdf(em), pdf_scatter)
     elif outcome == WALK_SURFACE and face >= 0:
         e = geo.shape_emitter[geo.tri_shape[face]]
         if e >= 0:
@@ -271,13 +257,12 @@ def nee_share(geo: Geometry, media: Media, em: Emitters, y: wp.vec3, w: wp.vec3,
             n = shading_normal(geo, face, c1, c2)
             if wp.dot(n, w) < 0.0:
                 pdf_l = area_emitter_pdf(geo, em, e, face, y, x, n)
-                value = wp.cw_mul(T, em.radiance[e]) * power_heuristic(pdf_l, pdf_scatter)
-                lface = face
-                xl = x
-                rl = th
-                b1 = c1
-                b2 = c2
-    return value, lface, xl, rl, b1, b2, rng
+                hit.value = wp.cw_mul(T, em.radiance[e]) * power_heuristic(pdf_l, pdf_scatter)
+                hit.face = face
+                hit.r = th
+                hit.b1 = c1
+                hit.b2 = c2
+    return hit, rng
 
 
 @wp.func
@@ -296,226 +281,299 @@ def lins_estimate(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
 
 
 @wp.func
-def scatter_value(geo: Geometry, bsdfs: BSDFs, media: Media, kind: int, face: int, b: int,
-                  frame: wp.mat33, wi_view: wp.vec3, wi_loc: wp.vec3, medium: int, w: wp.vec3):
-    """(fs|cos| or fp (RGB), pdf of sampling w) of scattering from wi_view into w at y."""
-    if kind == VERTEX_SURFACE:
-        wl = to_local(frame, w)
-        return bsdf_eval(bsdfs, b, wi_loc, wl), bsdf_pdf(bsdfs, b, wi_loc, wl)
-    fp = phase_eval(media.phase_type[medium], media.g[medium], wi_view, w)
+def sigma_s_lins(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
+                 x: wp.vec3, d: wp.vec3, medium: int, depth: int, rng: wp.uint32):
+    """σs(x) Lins(x, -d) in `medium` (RGB), the integrand of term (C); returns (it, rng)."""
+    Li, rng = lins_estimate(geo, bsdfs, media, em, opt, x, -d, medium, depth, rng)
+    return wp.cw_mul(wp.cw_mul(albedo_at(media, medium, x), sigma_t_at(media, medium, x)), Li), rng
+
+
+@wp.func
+def scatter_value(bsdfs: BSDFs, media: Media, ev: EdgeVertex, w: wp.vec3):
+    """(fs|cos| or fp (RGB), pdf of sampling w) of scattering from ev.wi_view into w at ev.y."""
+    if ev.kind == VERTEX_SURFACE:
+        wl = to_local(ev.frame, w)
+        return bsdf_eval(bsdfs, ev.bsdf, ev.wi_loc, wl), bsdf_pdf(bsdfs, ev.bsdf, ev.wi_loc, wl)
+    fp = phase_eval(media.phase_type[ev.medium], media.g[ev.medium], ev.wi_view, w)
     return wp.vec3(fp), fp
 
 
 @wp.func
-def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, edges: Edges,
-                 opt: Options, bopt: BoundaryOptions, vel: wp.array(dtype=wp.vec3),
-                 g_vertices: wp.array(dtype=wp.vec3), adj: wp.vec3,
-                 kind: int, y: wp.vec3, wi_view: wp.vec3, n_s: wp.vec3, beta: wp.vec3,
-                 medium: int, face: int, depth: int, y_dot: wp.vec3, include_static: int,
-                 em_center: wp.array(dtype=wp.vec3), em_radius: wp.array(dtype=float),
-                 stats: wp.array(dtype=int), rng: wp.uint32):
-    """Term (B) at the path vertex y (docs/estimator.md §3.3), `edge_samples` edge samples.
+def side_start(geo: Geometry, bsdfs: BSDFs, media: Media, ev: EdgeVertex, w: wp.vec3):
+    """(the medium a side ray from ev.y along w starts in, the pdf of sampling w there):
+    the MIS state of a BSDF/phase sample from y, as the camera path would have it."""
+    f, pdf = scatter_value(bsdfs, media, ev, w)
+    medium = ev.medium
+    if ev.kind == VERTEX_SURFACE:
+        medium = medium_after(geo, ev.face, w, ev.medium)
+    return medium, pdf
 
-    Forward mode: returns Σ W ℓ (RGB) for the velocities `vel` and ẏ = y_dot.
-    Reverse mode: adds s ∂ℓ/∂(edge, light vertices) to g_vertices, s = adj·W, and returns
-    the adjoint of y in the first component's place: (vec3 0, g_y).
-    Returns (contribution, g_y, rng).
+
+# ----------------------------------------------------------------------------- term (B) at vertices
+@wp.func
+def edge_vertex(geo: Geometry, bsdfs: BSDFs, media: Media, opt: Options, v: MovingVertex,
+                wi_view: wp.vec3, include_static: int):
+    """(EdgeVertex of v, 1), or (_, 0) where v has no term (B): a delta BSDF (conductor,
+    dielectric, null) has no spherical boundary."""
+    ev = EdgeVertex()
+    ev.kind = v.kind
+    ev.y = v.y
+    ev.face = -1
+    ev.medium = v.medium
+    ev.depth = v.depth
+    ev.beta = v.beta
+    ev.bsdf = 0
+    ev.frame = wp.identity(n=3, dtype=float)
+    ev.wi_view = wi_view
+    ev.wi_loc = wi_view
+    ev.nee = 0
+    ev.y_dot = v.y_dot
+    ev.adj = v.adj
+    view = EdgeView()
+    view.y = v.y
+    view.face = -1
+    view.include_static = include_static
+    view.use_hemi = 0
+    view.hemi_n = wp.vec3(0.0)
+    if v.kind == VERTEX_SURFACE:
+        b = geo.shape_bsdf[geo.tri_shape[v.face]]
+        bt = bsdfs.type[b]
+        if bt == BSDF_CONDUCTOR or bt == BSDF_DIELECTRIC or bt == BSDF_NULL:
+            return ev, 0
+        ev.bsdf = b
+        ev.frame = coordinate_system(v.n_s)
+        ev.wi_loc = to_local(ev.frame, wi_view)
+        n_g = face_normal(geo, v.face)
+        if (bt == BSDF_DIFFUSE or bt == BSDF_ROUGHCONDUCTOR or bt == BSDF_PHONG) and bsdfs.twosided[b] == 0:
+            view.use_hemi = 1                    # one-sided: only edges above the surface
+            view.hemi_n = n_g * wp.where(wp.dot(wi_view, n_g) > 0.0, 1.0, -1.0)
+        ev.face = v.face
+        view.face = v.face
+        ev.nee = wp.where(v.depth + 1 < opt.max_depth, 1, 0)
+    elif v.depth + 1 < opt.max_depth and media.sample_emitters[v.medium] == 1:
+        ev.nee = 1
+    ev.view = view
+    return ev, 1
+
+
+@wp.func
+def jump_tangent(geo: Geometry, vel: wp.array(dtype=wp.vec3), jump: EdgeJump, y_dot: wp.vec3) -> wp.vec3:
+    """Forward: the jump's linear form (EdgeJump) for the velocities vel (V,) and ẏ, with
+    ṗ = (1 - t) ȧ + t ḃ and the light points' flow ẋ_L (light_flow)."""
+    m = jump.light_m
+    p = jump.light_p
+    p_dot = edge_point_flow(vel, jump.v0, jump.v1, jump.t)
+    c = jump.W * (wp.dot(jump.n, p_dot - y_dot) / jump.r)
+    if m.face >= 0:
+        c = c - jump.W_m * (wp.dot(jump.n, light_flow(geo, vel, m.face, m.b1, m.b2) - y_dot) / m.r)
+    if p.face >= 0:
+        c = c + jump.W_p * (wp.dot(jump.n, light_flow(geo, vel, p.face, p.b1, p.b2) - y_dot) / p.r)
+    return c
+
+
+@wp.func
+def jump_adjoint(geo: Geometry, g_vertices: wp.array(dtype=wp.vec3), jump: EdgeJump, adj: wp.vec3) -> wp.vec3:
+    """Reverse of jump_tangent for the adjoint adj (RGB) of its value: adds the edge's and
+    the light points' vertex adjoints to g_vertices (V,), returns the adjoint of y."""
+    m = jump.light_m
+    p = jump.light_p
+    s = wp.dot(adj, jump.W) / jump.r
+    edge_point_adjoint(g_vertices, jump.v0, jump.v1, jump.t, s * jump.n)
+    g_y = -(s * jump.n)
+    if m.face >= 0:
+        sm = wp.dot(adj, jump.W_m) / m.r
+        light_flow_adjoint(geo, g_vertices, m.face, m.b1, m.b2, -sm * jump.n)
+        g_y = g_y + sm * jump.n
+    if p.face >= 0:
+        sp = wp.dot(adj, jump.W_p) / p.r
+        light_flow_adjoint(geo, g_vertices, p.face, p.b1, p.b2, sp * jump.n)
+        g_y = g_y - sp * jump.n
+    return g_y
+
+
+@wp.func
+def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
+                bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear, ev: EdgeVertex,
+                mix: ArcMixture, rng: wp.uint32):
+    """One edge sample of term (B) at ev.y: a point ω on an edge's arc from the mixture
+    `mix` (density p(ω) per arc length), then
+        W ℓ = β f / p(ω) · [L(ω - εN̂) - L(ω + εN̂)] · N̂·(ṗ - ẏ)/r
+    with NEE's shares of the two side paths taken relative to their light points' flow.
+    Returns (forward: W ℓ (RGB), reverse: the adjoint of y, rng)."""
+    zero = wp.vec3(0.0)
+    u_s = wp.randf(rng)
+    u_e = wp.randf(rng)
+    u_p = wp.randf(rng)
+    e, phi, pdf_arc = sample_arc(geo, edges, ev.view, cones, mix, wp.vec3(u_s, u_e, u_p))
+    if e < 0:
+        return zero, zero, rng
+    a, b = edge_endpoints(geo, edges, e)
+    w, nn, t, r = arc_point(a, b, ev.y, phi)
+    f, pdf_c = scatter_value(bsdfs, media, ev, w)
+    if not (f[0] + f[1] + f[2] > 0.0 and r > 0.0):
+        return zero, zero, rng
+    # the two side paths, at ω ∓ εN̂, with the MIS state of a BSDF/phase sample from y
+    w_m = wp.normalize(w - bopt.eps * nn)
+    w_p = wp.normalize(w + bopt.eps * nn)
+    med_m, pdf_m = side_start(geo, bsdfs, media, ev, w_m)
+    med_p, pdf_p = side_start(geo, bsdfs, media, ev, w_p)
+    L_m, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w_m, med_m, ev.depth + 1, ev.face, 0, ev.y, pdf_m, rng)
+    L_p, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w_p, med_p, ev.depth + 1, ev.face, 0, ev.y, pdf_p, rng)
+    base = wp.cw_mul(ev.beta, f) * ((1.0 / float(bopt.edge_samples)) / pdf_arc)
+    jump = EdgeJump()
+    jump.n = nn
+    jump.v0 = edges.v0[e]
+    jump.v1 = edges.v1[e]
+    jump.t = t
+    jump.r = r
+    jump.light_m = no_light()
+    jump.light_p = no_light()
+    if ev.nee == 1:
+        lm, rng = nee_share(geo, media, em, ev.y, w_m, med_m, ev.face, pdf_m, rng)
+        lp, rng = nee_share(geo, media, em, ev.y, w_p, med_p, ev.face, pdf_p, rng)
+        # an emitter's own outline is no boundary for its own (attached) light samples
+        if lm.face >= 0:
+            if geo.tri_shape[lm.face] == edges.shape[e]:
+                lm.value = zero
+        if lp.face >= 0:
+            if geo.tri_shape[lp.face] == edges.shape[e]:
+                lp.value = zero
+        jump.light_m = lm
+        jump.light_p = lp
+    jump.W_m = wp.cw_mul(base, jump.light_m.value)
+    jump.W_p = wp.cw_mul(base, jump.light_p.value)
+    jump.W = wp.cw_mul(base, L_m - L_p) + jump.W_m - jump.W_p
+    if finite3(jump.W) * finite3(jump.W_m) * finite3(jump.W_p) == 0:
+        wp.atomic_add(lin.stats, 0, 1)
+        return zero, zero, rng
+    if bopt.mode == MODE_FORWARD:
+        return jump_tangent(geo, lin.vel, jump, ev.y_dot), zero, rng
+    return zero, jump_adjoint(geo, lin.g_vertices, jump, ev.adj), rng
+
+
+@wp.func
+def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
+                 bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear, ev: EdgeVertex,
+                 rng: wp.uint32):
+    """Term (B) at the path vertex ev.y (docs/estimator.md §3.3), bopt.edge_samples samples.
+
+    Forward mode: returns Σ W ℓ (RGB) for the velocities lin.vel and ẏ = ev.y_dot.
+    Reverse mode: adds s ∂ℓ/∂(edge, light vertices) to lin.g_vertices, s = ev.adj·W, and
+    returns the adjoint of y. Returns (contribution, g_y, rng).
     """
     contrib = wp.vec3(0.0)
     g_y = wp.vec3(0.0)
-    b = int(0)
-    use_hemi = int(0)
-    hemi_n = wp.vec3(0.0)
-    frame = wp.identity(n=3, dtype=float)
-    wi_loc = wi_view
-    o_face = int(-1)
-    nee = int(0)
-    if kind == VERTEX_SURFACE:
-        b = geo.shape_bsdf[geo.tri_shape[face]]
-        bt = bsdfs.type[b]
-        if bt == BSDF_CONDUCTOR or bt == BSDF_DIELECTRIC or bt == BSDF_NULL:
-            return contrib, g_y, rng              # delta lobes: no spherical boundary
-        frame = coordinate_system(n_s)
-        wi_loc = to_local(frame, wi_view)
-        n_g = face_normal(geo, face)
-        if (bt == BSDF_DIFFUSE or bt == BSDF_ROUGHCONDUCTOR or bt == BSDF_PHONG) and bsdfs.twosided[b] == 0:
-            use_hemi = 1
-            hemi_n = n_g * wp.where(wp.dot(wi_view, n_g) > 0.0, 1.0, -1.0)
-        o_face = face
-        if depth + 1 < opt.max_depth:
-            nee = 1
-    else:
-        if depth + 1 < opt.max_depth and media.sample_emitters[medium] == 1:
-            nee = 1
-    total = float(0.0)
-    for e in range(edges.count):
-        total = total + edge_weight(geo, edges, e, y, o_face, include_static, use_hemi, hemi_n)
-    if total <= 0.0:
+    mix = arc_mixture(geo, edges, ev.view, cones, bopt.light_frac)
+    if mix.total <= 0.0:
         return contrib, g_y, rng
-    total_l = float(0.0)
-    if bopt.light_frac > 0.0:
-        for e in range(edges.count):
-            if edge_weight(geo, edges, e, y, o_face, include_static, use_hemi, hemi_n) > 0.0:
-                tl, hl = edge_light_length(geo, edges, e, y, em_center, em_radius, -1.0)
-                total_l = total_l + tl
-    alpha = wp.where(total_l > 0.0, bopt.light_frac, 0.0)
-    inv_m = 1.0 / float(bopt.edge_samples)
     for m in range(bopt.edge_samples):
-        u_s = wp.randf(rng)
-        u_e = wp.randf(rng)
-        u_p = wp.randf(rng)
-        e = int(-1)
-        phi = float(0.0)
-        if u_s < alpha:
-            e, phi = choose_light_arc(geo, edges, y, o_face, include_static, use_hemi, hemi_n,
-                                      em_center, em_radius, total_l, u_e, u_p)
-        else:
-            e = choose_edge(geo, edges, y, o_face, include_static, use_hemi, hemi_n, total, u_e)
-        if e < 0:
-            continue
-        ia = edges.v0[e]
-        ib = edges.v1[e]
-        a = geo.vertices[ia]
-        bb = geo.vertices[ib]
-        if u_s >= alpha:
-            phi = u_p * subtended_angle(a, bb, y)
-        # mixture density of φ on edge e (arc-length measure): uniform over all arcs, or over
-        # the parts inside the emitters' cones
-        pdf_arc = (1.0 - alpha) / total
-        if alpha > 0.0:
-            tl, hits = edge_light_length(geo, edges, e, y, em_center, em_radius, phi)
-            pdf_arc = pdf_arc + alpha * float(hits) / total_l
-        w, nn, t, r = arc_point(a, bb, y, phi)
-        f, pdf_c = scatter_value(geo, bsdfs, media, kind, face, b, frame, wi_view, wi_loc, medium, w)
-        if f[0] + f[1] + f[2] > 0.0 and r > 0.0:
-            w_m = wp.normalize(w - bopt.eps * nn)
-            w_p = wp.normalize(w + bopt.eps * nn)
-            f_m, pdf_m = scatter_value(geo, bsdfs, media, kind, face, b, frame, wi_view, wi_loc, medium, w_m)
-            f_p, pdf_p = scatter_value(geo, bsdfs, media, kind, face, b, frame, wi_view, wi_loc, medium, w_p)
-            med_m = medium
-            med_p = medium
-            if kind == VERTEX_SURFACE:
-                med_m = medium_after(geo, face, w_m, medium)
-                med_p = medium_after(geo, face, w_p, medium)
-            L_m, rng = radiance(geo, bsdfs, media, em, opt, y, w_m, med_m, depth + 1, o_face, 0, y, pdf_m, rng)
-            L_p, rng = radiance(geo, bsdfs, media, em, opt, y, w_p, med_p, depth + 1, o_face, 0, y, pdf_p, rng)
-            base = wp.cw_mul(beta, f) * (inv_m / pdf_arc)
-            W = wp.cw_mul(base, L_m - L_p)
-            D_m = wp.vec3(0.0)
-            D_p = wp.vec3(0.0)
-            lf_m = int(-1)
-            lf_p = int(-1)
-            xl_m = y
-            xl_p = y
-            rl_m = float(1.0)
-            rl_p = float(1.0)
-            c1m = float(0.0)
-            c2m = float(0.0)
-            c1p = float(0.0)
-            c2p = float(0.0)
-            if nee == 1:
-                D_m, lf_m, xl_m, rl_m, c1m, c2m, rng = nee_share(geo, media, em, y, w_m, med_m, o_face, pdf_m, rng)
-                D_p, lf_p, xl_p, rl_p, c1p, c2p, rng = nee_share(geo, media, em, y, w_p, med_p, o_face, pdf_p, rng)
-                # an emitter's own outline is no boundary for its own (attached) light samples
-                if lf_m >= 0 and geo.tri_shape[lf_m] == edges.shape[e]:
-                    D_m = wp.vec3(0.0)
-                if lf_p >= 0 and geo.tri_shape[lf_p] == edges.shape[e]:
-                    D_p = wp.vec3(0.0)
-            WDm = wp.cw_mul(base, D_m)
-            WDp = wp.cw_mul(base, D_p)
-            W_edge = W + WDm - WDp                     # weight of N̂·(ṗ - ẏ)/r
-            ok = finite3(W_edge) * finite3(WDm) * finite3(WDp)
-            if ok == 0:
-                wp.atomic_add(stats, 0, 1)
-            else:
-                if bopt.mode == MODE_FORWARD:
-                    p_dot = (1.0 - t) * vel[ia] + t * vel[ib]
-                    contrib = contrib + W_edge * (wp.dot(nn, p_dot - y_dot) / r)
-                    if lf_m >= 0:
-                        contrib = contrib - WDm * (wp.dot(nn, light_flow(geo, vel, lf_m, c1m, c2m) - y_dot) / rl_m)
-                    if lf_p >= 0:
-                        contrib = contrib + WDp * (wp.dot(nn, light_flow(geo, vel, lf_p, c1p, c2p) - y_dot) / rl_p)
-                else:
-                    s = wp.dot(adj, W_edge) / r
-                    wp.atomic_add(g_vertices, ia, (s * (1.0 - t)) * nn)
-                    wp.atomic_add(g_vertices, ib, (s * t) * nn)
-                    g_y = g_y - s * nn
-                    if lf_m >= 0:
-                        sm = wp.dot(adj, WDm) / rl_m
-                        light_flow_adjoint(geo, g_vertices, lf_m, c1m, c2m, -sm * nn)
-                        g_y = g_y + sm * nn
-                    if lf_p >= 0:
-                        sp = wp.dot(adj, WDp) / rl_p
-                        light_flow_adjoint(geo, g_vertices, lf_p, c1p, c2p, sp * nn)
-                        g_y = g_y - sp * nn
+        c, g, rng = edge_sample(geo, bsdfs, media, em, opt, bopt, edges, cones, lin, ev, mix, rng)
+        contrib = contrib + c
+        g_y = g_y + g
     return contrib, g_y, rng
+
+
+# ----------------------------------------------------------------------------- term (C)
+@wp.func
+def face_moves(geo: Geometry, moves: wp.array(dtype=int), face: int) -> int:
+    """How many of the face's vertices move (0: the face is static)."""
+    return moves[geo.indices[3 * face + 0]] + moves[geo.indices[3 * face + 1]] + moves[geo.indices[3 * face + 2]]
+
+
+@wp.func
+def segment_hit_tangent(geo: Geometry, vel: wp.array(dtype=wp.vec3), seg: Segment, face: int, t: float):
+    """Tangents (ṫ, ẋ) of the hit x = o + t d of seg's ray on the live triangle `face`."""
+    ia = geo.indices[3 * face + 0]
+    ib = geo.indices[3 * face + 1]
+    ic = geo.indices[3 * face + 2]
+    return hit_tangent(seg.o, seg.d, geo.vertices[ia], geo.vertices[ib], geo.vertices[ic], t,
+                       seg.o_dot, seg.d_dot, vel[ia], vel[ib], vel[ic])
+
+
+@wp.func
+def passed_weight(media: Media, m: int, x: wp.vec3, w: wp.vec3, length: float) -> wp.vec3:
+    """w · T/p over a stretch of `length` in medium m that the free flight passed:
+    homogeneous, T/mean(T) in closed form; heterogeneous (grey), 1 in the primal."""
+    if m >= 0:
+        if media.type[m] == MEDIUM_HOMOGENEOUS:
+            sig = sigma_t_at(media, m, x)
+            T = wp.vec3(wp.exp(-sig[0] * length), wp.exp(-sig[1] * length), wp.exp(-sig[2] * length))
+            return wp.cw_mul(w, T) / wp.max(mean3(T), 1.0e-30)
+    return w
+
+
+@wp.func
+def crossing_weight(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
+                    bopt: BoundaryOptions, seg: Segment, face: int, m: int, m2: int, w: wp.vec3,
+                    rng: wp.uint32):
+    """W = w [σs Lins(c⁻) - σs Lins(c⁺)] where seg's ray crosses `face` from medium m into
+    m2 (-1: vacuum, no term), c∓ just before and after it. Returns (W, c's distance, rng)."""
+    tl, b1, b2 = ray_triangle(seg.o, seg.d, geo.vertices[geo.indices[3 * face + 0]],
+                              geo.vertices[geo.indices[3 * face + 1]], geo.vertices[geo.indices[3 * face + 2]])
+    x = seg.o + tl * seg.d
+    dx = bopt.offset * (geo.scene_scale + tl)
+    J = wp.vec3(0.0)
+    if m >= 0:
+        S, rng = sigma_s_lins(geo, bsdfs, media, em, opt, x - dx * seg.d, seg.d, m, seg.depth + 1, rng)
+        J = J + S
+    if m2 >= 0:
+        S, rng = sigma_s_lins(geo, bsdfs, media, em, opt, x + dx * seg.d, seg.d, m2, seg.depth + 1, rng)
+        J = J - S
+    return wp.cw_mul(w, J), tl, rng
+
+
+@wp.func
+def hit_term(geo: Geometry, lin: Linear, mode: int, seg: Segment, face: int, t: float, W: wp.vec3,
+             adj: wp.vec3):
+    """W ṫ for the distance t at which seg's ray meets the live triangle `face`. Returns
+    (forward: W ṫ, reverse: the ray's adjoints (g_o, g_d) for the adjoint adj·W of t,
+    with the triangle's added to lin.g_vertices); nothing for a non-finite W."""
+    zero = wp.vec3(0.0)
+    if finite3(W) == 0:
+        return zero, zero, zero
+    if mode == MODE_FORWARD:
+        t_dot, x_dot = segment_hit_tangent(geo, lin.vel, seg, face, t)
+        return W * t_dot, zero, zero
+    g_o, g_d = hit_adjoint(geo, lin.g_vertices, face, seg.o, seg.d, t, zero, wp.dot(adj, W))
+    return zero, g_o, g_d
 
 
 @wp.func
 def crossing_terms(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                   bopt: BoundaryOptions, vel: wp.array(dtype=wp.vec3),
-                   vertex_moves: wp.array(dtype=int), g_vertices: wp.array(dtype=wp.vec3),
-                   adj: wp.vec3, o: wp.vec3, d: wp.vec3, o_face: int, medium: int, t_end: float,
-                   beta_pre: wp.vec3, depth: int, o_dot: wp.vec3, d_dot: wp.vec3, ray_moves: int,
-                   rng: wp.uint32):
-    """Term (C) where the free flight from o along d crossed index-matched interfaces before
-    its event at t_end: T(o, c) [σs Lins](c⁻) - [σs Lins](c⁺) times the velocity of the
-    crossing distance, at each crossing c whose face moves or when the ray moves.
+                   bopt: BoundaryOptions, lin: Linear, seg: Segment, v: MovingVertex, rng: wp.uint32):
+    """Term (C) where seg's free flight crossed index-matched interfaces before its event
+    v: T(o, c) [σs Lins](c⁻) - [σs Lins](c⁺) times the velocity of the crossing distance,
+    at each crossing c whose face moves, or all of them when the ray moves.
 
-    beta_pre: the throughput before the free flight; T/p of the passed segments is applied
-    here (homogeneous: closed form; heterogeneous, grey: 1 in the primal).
-    Returns (forward contribution, adjoints (g_o, g_d) of the ray in reverse mode, rng).
+    seg.beta is the throughput before the free flight; T/p of the passed stretches is
+    applied here. Returns (forward contribution, adjoints (g_o, g_d) of the ray in reverse
+    mode, rng).
     """
     contrib = wp.vec3(0.0)
     g_o = wp.vec3(0.0)
     g_d = wp.vec3(0.0)
-    w = beta_pre
+    w = seg.beta
     t_cur = float(0.0)
-    skip = o_face
-    m = medium
+    skip = seg.face
+    m = seg.medium
     n_cross = int(0)
     searching = int(1)
     while searching == 1:
-        face, t_hit = find_face(geo, o, d, t_cur, t_end, skip)
+        face, t_hit = find_face(geo, seg.o, seg.d, t_cur, v.t, skip)
         if face < 0:
             searching = 0
         elif geo.shape_null[geo.tri_shape[face]] == 0:
             searching = 0                            # the surface event itself
         else:
-            if m >= 0:
-                if media.type[m] == MEDIUM_HOMOGENEOUS:
-                    sig = sigma_t_at(media, m, o)
-                    T = wp.vec3(wp.exp(-sig[0] * (t_hit - t_cur)), wp.exp(-sig[1] * (t_hit - t_cur)),
-                                wp.exp(-sig[2] * (t_hit - t_cur)))
-                    w = wp.cw_mul(w, T) / wp.max(mean3(T), 1.0e-30)
-            m2 = medium_after(geo, face, d, m)
-            ia = geo.indices[3 * face + 0]
-            ib = geo.indices[3 * face + 1]
-            ic = geo.indices[3 * face + 2]
-            moves = ray_moves + vertex_moves[ia] + vertex_moves[ib] + vertex_moves[ic]
-            if m2 != m and moves > 0 and depth + 1 < opt.max_depth:
-                a = geo.vertices[ia]
-                b = geo.vertices[ib]
-                c = geo.vertices[ic]
-                tl, b1, b2 = ray_triangle(o, d, a, b, c)
-                x = o + tl * d
-                dx = bopt.offset * (geo.scene_scale + tl)
-                J = wp.vec3(0.0)
-                if m >= 0:
-                    Li, rng = lins_estimate(geo, bsdfs, media, em, opt, x - dx * d, -d, m, depth + 1, rng)
-                    J = J + wp.cw_mul(wp.cw_mul(albedo_at(media, m, x - dx * d), sigma_t_at(media, m, x - dx * d)), Li)
-                if m2 >= 0:
-                    Lo, rng = lins_estimate(geo, bsdfs, media, em, opt, x + dx * d, -d, m2, depth + 1, rng)
-                    J = J - wp.cw_mul(wp.cw_mul(albedo_at(media, m2, x + dx * d), sigma_t_at(media, m2, x + dx * d)), Lo)
-                W = wp.cw_mul(w, J)
-                if finite3(W) == 1:
-                    if bopt.mode == MODE_FORWARD:
-                        t_dot, x_dot = hit_tangent(o, d, a, b, c, tl, o_dot, d_dot, vel[ia], vel[ib], vel[ic])
-                        contrib = contrib + W * t_dot
-                    else:
-                        go, gd = hit_adjoint(geo, g_vertices, face, o, d, tl, wp.vec3(0.0), wp.dot(adj, W))
-                        g_o = g_o + go
-                        g_d = g_d + gd
+            w = passed_weight(media, m, seg.o, w, t_hit - t_cur)
+            m2 = medium_after(geo, face, seg.d, m)
+            moves = seg.moving + face_moves(geo, lin.moves, face)
+            if m2 != m and moves > 0 and seg.depth + 1 < opt.max_depth:
+                W, tl, rng = crossing_weight(geo, bsdfs, media, em, opt, bopt, seg, face, m, m2, w, rng)
+                c, go, gd = hit_term(geo, lin, bopt.mode, seg, face, tl, W, v.adj)
+                contrib = contrib + c
+                g_o = g_o + go
+                g_d = g_d + gd
             m = m2
             t_cur = t_hit
             skip = face
@@ -525,43 +583,181 @@ def crossing_terms(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt:
     return contrib, g_o, g_d, rng
 
 
+@wp.func
+def surface_end_term(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
+                     bopt: BoundaryOptions, lin: Linear, seg: Segment, v: MovingVertex, rng: wp.uint32):
+    """Term (C) at the moving end y of a medium segment on a surface: W = β σs Lins(x_D⁻),
+    x_D⁻ just before y, times ṫ. Returns (forward: W ṫ, reverse: the adjoint adj·W of t, rng)."""
+    xc = v.y - (bopt.offset * (geo.scene_scale + v.t)) * seg.d
+    S, rng = sigma_s_lins(geo, bsdfs, media, em, opt, xc, seg.d, v.medium, v.depth + 1, rng)
+    W = wp.cw_mul(v.beta, S)
+    if finite3(W) == 0:
+        wp.atomic_add(lin.stats, 0, 1)
+        return wp.vec3(0.0), 0.0, rng
+    if bopt.mode == MODE_FORWARD:
+        return W * v.t_dot, 0.0, rng
+    return wp.vec3(0.0), wp.dot(v.adj, W), rng
+
+
+@wp.func
+def vertex_terms(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
+                 bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear, seg: Segment,
+                 v: MovingVertex, rng: wp.uint32):
+    """The terms of one camera path segment seg and of the vertex v at its end: (C) at the
+    interfaces it crossed and at its moving end on a surface, (B) at v. Returns (forward:
+    their sum (RGB); reverse: the adjoints (g_y, g_t, g_o, g_d) they give v's position, its
+    distance t and the segment's ray, for the sweep back; rng)."""
+    contrib = wp.vec3(0.0)
+    g_y = wp.vec3(0.0)
+    g_t = float(0.0)
+    g_o = wp.vec3(0.0)
+    g_d = wp.vec3(0.0)
+    # (C) at the index-matched interfaces the free flight crossed
+    if bopt.do_c == 1:
+        contrib, g_o, g_d, rng = crossing_terms(geo, bsdfs, media, em, opt, bopt, lin, seg, v, rng)
+    # (C) at the moving end of a medium segment on a surface
+    if (bopt.do_c == 1 and v.kind == VERTEX_SURFACE and v.medium >= 0 and v.moving == 1
+            and v.depth + 1 < opt.max_depth):
+        c, g_t, rng = surface_end_term(geo, bsdfs, media, em, opt, bopt, lin, seg, v, rng)
+        contrib = contrib + c
+    # (B): the edges seen from the vertex
+    kind_bit = wp.where(v.kind == VERTEX_SURFACE, 1, wp.where(v.kind == VERTEX_MEDIUM, 2, 0))
+    if (bopt.do_vertex_edges & kind_bit) != 0 and v.depth + 1 < opt.max_depth:
+        include_static = wp.where(v.moving == 1 or bopt.emitters_move == 1, 1, 0)
+        ev, has_edges = edge_vertex(geo, bsdfs, media, opt, v, -seg.d, include_static)
+        if has_edges == 1:
+            c, g_y, rng = vertex_edges(geo, bsdfs, media, em, opt, bopt, edges, cones, lin, ev, rng)
+            contrib = contrib + c
+    return contrib, g_y, g_t, g_o, g_d, rng
+
+
+# ----------------------------------------------------------------------------- camera paths
+@wp.func
+def camera_segment(cam: Camera, bopt: BoundaryOptions, lin: Linear, fx: float, fy: float) -> Segment:
+    """The first segment of a camera path: the camera ray through film point (fx, fy),
+    with its tangents when the camera moves (forward mode)."""
+    seg = Segment()
+    o, d = camera_ray(cam, fx, fy)
+    seg.o = o
+    seg.d = d
+    seg.o_dot = wp.vec3(0.0)
+    seg.d_dot = wp.vec3(0.0)
+    if bopt.mode == MODE_FORWARD and bopt.cam_moves == 1:
+        o_dot, d_dot = camera_ray_tangent(cam, lin.cam_vel, fx, fy)
+        seg.o_dot = o_dot
+        seg.d_dot = d_dot
+    seg.moving = bopt.cam_moves
+    return seg
+
+
+@wp.func
+def beta_before_flight(opt: Options, beta: wp.vec3, depth: int) -> wp.vec3:
+    """The throughput the boundary terms of the next free flight carry: `bounce` plays
+    Russian roulette (q = min(max β, 0.95) past rr_depth) before the flight, and only the
+    survivors go on, so their weight is β/q."""
+    if depth > opt.rr_depth:
+        return beta / wp.min(wp.max(wp.max(beta[0], beta[1]), beta[2]), 0.95)
+    return beta
+
+
+@wp.func
+def moving_vertex(geo: Geometry, lin: Linear, mode: int, seg: Segment, kind: int, y: wp.vec3,
+                  beta: wp.vec3, medium: int, face: int, depth: int, adj: wp.vec3) -> MovingVertex:
+    """The vertex `bounce` reported at the end of seg, as a function of the parameters:
+    on a surface t = t(o, d, live triangle), in a medium t fixed; ẏ = ȯ + ṫ d + t ḋ."""
+    v = MovingVertex()
+    v.kind = kind
+    v.y = y
+    v.beta = beta
+    v.medium = medium
+    v.face = face
+    v.depth = depth
+    v.n_s = wp.vec3(0.0, 0.0, 1.0)
+    v.t = 1.0e30
+    v.t_dot = 0.0
+    v.y_dot = wp.vec3(0.0)
+    v.moving = seg.moving
+    v.adj = adj
+    if kind == VERTEX_SURFACE:
+        t, b1, b2 = ray_triangle(seg.o, seg.d, geo.vertices[geo.indices[3 * face + 0]],
+                                 geo.vertices[geo.indices[3 * face + 1]], geo.vertices[geo.indices[3 * face + 2]])
+        v.t = t
+        v.n_s = shading_normal(geo, face, b1, b2)
+        if face_moves(geo, lin.moves, face) > 0:
+            v.moving = 1
+        if mode == MODE_FORWARD and v.moving == 1:
+            t_dot, y_dot = segment_hit_tangent(geo, lin.vel, seg, face, t)
+            v.t_dot = t_dot
+            v.y_dot = y_dot
+    elif kind == VERTEX_MEDIUM:
+        v.t = wp.dot(y - seg.o, seg.d)
+        v.y_dot = seg.o_dot + v.t * seg.d_dot
+    return v
+
+
+@wp.func
+def remember(scratch: Scratch, k: int, seg: Segment, v: MovingVertex, g_y: wp.vec3, g_t: float,
+             g_o: wp.vec3, g_d: wp.vec3):
+    """Reverse mode: keeps vertex v and the adjoints its terms gave in scratch entry k."""
+    scratch.o[k] = seg.o
+    scratch.d[k] = seg.d
+    scratch.t[k] = v.t
+    scratch.face[k] = wp.where(v.kind == VERTEX_SURFACE, v.face, wp.where(v.kind == VERTEX_MEDIUM, -1, -2))
+    scratch.g_y[k] = g_y
+    scratch.g_t[k] = g_t
+    scratch.g_o[k] = g_o
+    scratch.g_d[k] = g_d
+
+
+@wp.func
+def sweep_back(geo: Geometry, lin: Linear, scratch: Scratch, base: int, n_v: int):
+    """Reverse mode: carries the adjoints of a path's n_v vertices (scratch entries from
+    base on) back to its camera ray. Vertex k is y_k = o_k + t_k d_k with o_k = y_{k-1} and
+    d_k held fixed for k >= 1; the triangles' adjoints go to lin.g_vertices. Returns the
+    adjoints (g_o, g_d) of the camera ray."""
+    g = wp.vec3(0.0)
+    g_d0 = wp.vec3(0.0)
+    for j in range(n_v):
+        k = base + n_v - 1 - j
+        g_x = g + scratch.g_y[k]
+        g_o = wp.vec3(0.0)
+        g_d = wp.vec3(0.0)
+        if scratch.face[k] >= 0:
+            g_o, g_d = hit_adjoint(geo, lin.g_vertices, scratch.face[k], scratch.o[k], scratch.d[k],
+                                   scratch.t[k], g_x, scratch.g_t[k])
+        elif scratch.face[k] == -1:
+            g_o = g_x
+            g_d = scratch.t[k] * g_x
+        g_o = g_o + scratch.g_o[k]
+        g_d = g_d + scratch.g_d[k]
+        g = g_o
+        g_d0 = g_d            # kept from the first segment (the camera ray) only
+    return g, g_d0
+
+
 # ----------------------------------------------------------------------------- kernels
 @wp.kernel(enable_backward=False)
 def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
-                         opt: Options, bopt: BoundaryOptions, edges: Edges,
-                         vertex_moves: wp.array(dtype=int),
-                         em_center: wp.array(dtype=wp.vec3), em_radius: wp.array(dtype=float),
-                         vel: wp.array(dtype=wp.vec3), cam_vel: wp.array(dtype=wp.vec3),
-                         adj_image: wp.array(dtype=wp.vec3),
-                         s_o: wp.array(dtype=wp.vec3), s_d: wp.array(dtype=wp.vec3),
-                         s_t: wp.array(dtype=float), s_face: wp.array(dtype=int),
-                         s_gy: wp.array(dtype=wp.vec3), s_gt: wp.array(dtype=float),
-                         s_go: wp.array(dtype=wp.vec3), s_gd: wp.array(dtype=wp.vec3),
-                         out_image: wp.array(dtype=wp.vec3),
-                         g_vertices: wp.array(dtype=wp.vec3), g_frame: wp.array(dtype=wp.vec3),
-                         stats: wp.array(dtype=int)):
+                         opt: Options, bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear,
+                         scratch: Scratch):
     """Terms (B) at path vertices and (C), `bopt.spp` camera paths per pixel.
 
-    One thread per pixel from bopt.pixel_begin on. Forward: out_image (pixels of this
-    launch,) gets ∂I/∂π·direction. Reverse: adj_image (same pixels) are the pixel adjoints;
-    g_vertices (V,) and g_frame (4,) get ∂loss/∂(world vertices, camera frame).
-    s_*: per-thread scratch, bopt.max_vertices entries a thread (reverse mode). Forward
-    mode carries tangents and follows paths of any depth.
+    One thread per pixel from bopt.pixel_begin on; lin.adj and lin.image hold this
+    launch's pixels. Forward mode carries tangents and follows paths of any depth; reverse
+    mode keeps each path's vertices in `scratch` and sweeps back over them at its end.
     """
     tid = wp.tid()
     pixel = bopt.pixel_begin + tid
     acc = wp.vec3(0.0)
-    adj = adj_image[tid] / float(bopt.spp)
+    adj = lin.adj[tid] / float(bopt.spp)
     base = tid * bopt.max_vertices
     for s in range(bopt.spp):
         rng = wp.rand_init(int(wp.rand_init(bopt.seed, pixel)), s)
         fx = float(pixel % cam.width) + wp.randf(rng)
         fy = float(pixel / cam.width) + wp.randf(rng)
-        o, d = camera_ray(cam, fx, fy)
-        x_dot = wp.vec3(0.0)
-        d_dot = wp.vec3(0.0)
-        if bopt.mode == MODE_FORWARD and bopt.cam_moves == 1:
-            x_dot, d_dot = camera_ray_tangent(cam, cam_vel, fx, fy)
+        seg = camera_segment(cam, bopt, lin, fx, fy)
+        o = seg.o
+        d = seg.d
         beta = wp.vec3(1.0)
         L = wp.vec3(0.0)
         medium = cam.medium
@@ -571,16 +767,14 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
         last_pdf = float(0.0)
         count_direct = int(1)
         o_face = int(-1)
-        moving = bopt.cam_moves
         n_v = int(0)
         while alive == 1 and (bopt.mode == MODE_FORWARD or n_v < bopt.max_vertices):
-            o_prev = o
-            d_prev = d
-            med_prev = medium
-            depth_prev = depth
-            face_prev = o_face
-            beta_prev = beta
-            moving_prev = moving
+            seg.o = o
+            seg.d = d
+            seg.face = o_face
+            seg.medium = medium
+            seg.depth = depth
+            seg.beta = beta_before_flight(opt, beta, depth)
             (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
              v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
                 geo, bsdfs, media, em, opt,
@@ -588,128 +782,33 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
             if v_kind == VERTEX_NONE:
                 alive = 0
             else:
-                # throughput before the free flight (bounce plays Russian roulette first)
-                beta_pre = beta_prev
-                if depth_prev > opt.rr_depth:
-                    beta_pre = beta_prev / wp.min(wp.max(wp.max(beta_prev[0], beta_prev[1]), beta_prev[2]), 0.95)
-                k = base + n_v
+                v = moving_vertex(geo, lin, bopt.mode, seg, v_kind, v_pos, v_beta, v_medium, v_face, v_depth, adj)
+                # the vertex's own random stream, so that its terms leave the path's alone
                 rng_b = wp.rand_init(int(wp.rand_init(int(wp.rand_init(bopt.seed + VERTEX_EDGE_SEED, pixel)), s)), n_v)
-                # ---------------- the vertex as a function of the parameters
-                y = v_pos
-                t = float(1.0e30)
-                t_dot = float(0.0)
-                y_dot = wp.vec3(0.0)
-                n_s = wp.vec3(0.0, 0.0, 1.0)
-                if v_kind == VERTEX_SURFACE:
-                    ia = geo.indices[3 * v_face + 0]
-                    ib = geo.indices[3 * v_face + 1]
-                    ic = geo.indices[3 * v_face + 2]
-                    t, b1, b2 = ray_triangle(o_prev, d_prev, geo.vertices[ia], geo.vertices[ib], geo.vertices[ic])
-                    n_s = shading_normal(geo, v_face, b1, b2)
-                    if vertex_moves[ia] + vertex_moves[ib] + vertex_moves[ic] > 0:
-                        moving = 1
-                    if bopt.mode == MODE_FORWARD and moving == 1:
-                        t_dot, y_dot = hit_tangent(o_prev, d_prev, geo.vertices[ia], geo.vertices[ib],
-                                                   geo.vertices[ic], t, x_dot, d_dot,
-                                                   vel[ia], vel[ib], vel[ic])
-                elif v_kind == VERTEX_MEDIUM:
-                    t = wp.dot(v_pos - o_prev, d_prev)
-                    y_dot = x_dot + t * d_dot
-                g_y = wp.vec3(0.0)
-                g_t = float(0.0)
-                g_o = wp.vec3(0.0)
-                g_d = wp.vec3(0.0)
-                # ---------------- term (C) at interfaces the free flight crossed
-                if bopt.do_c == 1:
-                    cc, g_o, g_d, rng_b = crossing_terms(geo, bsdfs, media, em, opt, bopt, vel, vertex_moves,
-                                                         g_vertices, adj, o_prev, d_prev, face_prev, med_prev,
-                                                         t, beta_pre, depth_prev, x_dot, d_dot, moving_prev,
-                                                         rng_b)
-                    acc = acc + cc
-                # ---------------- term (C): the moving end of the medium segment at a surface
-                if (bopt.do_c == 1 and v_kind == VERTEX_SURFACE and v_medium >= 0 and moving == 1
-                        and v_depth + 1 < opt.max_depth):
-                    xc = y - (bopt.offset * (geo.scene_scale + t)) * d_prev
-                    Lins, rng_b = lins_estimate(geo, bsdfs, media, em, opt, xc, -d_prev, v_medium,
-                                                v_depth + 1, rng_b)
-                    sig_s = wp.cw_mul(albedo_at(media, v_medium, xc), sigma_t_at(media, v_medium, xc))
-                    Wc = wp.cw_mul(wp.cw_mul(v_beta, sig_s), Lins)
-                    if finite3(Wc) == 0:
-                        wp.atomic_add(stats, 0, 1)
-                    elif bopt.mode == MODE_FORWARD:
-                        acc = acc + Wc * t_dot
-                    else:
-                        g_t = wp.dot(adj, Wc)
-                # ---------------- term (B): edges seen from the vertex
-                kind_bit = wp.where(v_kind == VERTEX_SURFACE, 1, wp.where(v_kind == VERTEX_MEDIUM, 2, 0))
-                if (bopt.do_vertex_edges & kind_bit) != 0 and v_depth + 1 < opt.max_depth:
-                    include_static = wp.where(moving == 1 or bopt.emitters_move == 1, 1, 0)
-                    c, gy, rng_b = vertex_edges(geo, bsdfs, media, em, edges, opt, bopt, vel,
-                                                g_vertices, adj, v_kind, y, -d_prev, n_s, v_beta,
-                                                v_medium, v_face, v_depth, y_dot, include_static,
-                                                em_center, em_radius, stats, rng_b)
-                    acc = acc + c
-                    g_y = g_y + gy
+                c, g_y, g_t, g_o, g_d, rng_b = vertex_terms(geo, bsdfs, media, em, opt, bopt, edges, cones, lin,
+                                                            seg, v, rng_b)
+                acc = acc + c
                 if bopt.mode == MODE_REVERSE:
-                    s_o[k] = o_prev
-                    s_d[k] = d_prev
-                    s_t[k] = t
-                    s_face[k] = wp.where(v_kind == VERTEX_SURFACE, v_face, wp.where(v_kind == VERTEX_MEDIUM, -1, -2))
-                    s_gy[k] = g_y
-                    s_gt[k] = g_t
-                    s_go[k] = g_o
-                    s_gd[k] = g_d
+                    remember(scratch, base + n_v, seg, v, g_y, g_t, g_o, g_d)
                 # the next ray starts at y in a direction held fixed (sampling is detached)
-                x_dot = y_dot
-                d_dot = wp.vec3(0.0)
+                seg.o_dot = v.y_dot
+                seg.d_dot = wp.vec3(0.0)
+                seg.moving = v.moving
                 n_v = n_v + 1
-                if v_kind == VERTEX_ESCAPED:
+                if v.kind == VERTEX_ESCAPED:
                     alive = 0
         if alive == 1:                 # the scratch was full: the host runs this launch again
-            wp.atomic_add(stats, 1, 1)
-        # ---------------- reverse: carry the vertices' adjoints back to the camera
+            wp.atomic_add(lin.stats, 1, 1)
         if bopt.mode == MODE_REVERSE and n_v > 0:
-            g = wp.vec3(0.0)
-            g_d0 = wp.vec3(0.0)
-            for j in range(n_v):
-                k = base + n_v - 1 - j
-                g_x = g + s_gy[k]
-                g_o = wp.vec3(0.0)
-                g_d = wp.vec3(0.0)
-                if s_face[k] >= 0:
-                    g_o, g_d = hit_adjoint(geo, g_vertices, s_face[k], s_o[k], s_d[k], s_t[k], g_x, s_gt[k])
-                elif s_face[k] == -1:
-                    g_o = g_x
-                    g_d = s_t[k] * g_x
-                g_o = g_o + s_go[k]
-                g_d = g_d + s_gd[k]
-                g = g_o
-                g_d0 = g_d            # kept from the first segment (the camera ray) only
-            camera_ray_adjoint(cam, g_frame, fx, fy, g, g_d0)
+            g_o, g_d = sweep_back(geo, lin, scratch, base, n_v)
+            camera_ray_adjoint(cam, lin.g_frame, fx, fy, g_o, g_d)
     if bopt.mode == MODE_FORWARD:
-        out_image[tid] = acc / float(bopt.spp)
+        lin.image[tid] = acc / float(bopt.spp)
 
 
-@wp.kernel(enable_backward=False)
-def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
-                       opt: Options, bopt: BoundaryOptions,
-                       e_v0: wp.array(dtype=int), e_v1: wp.array(dtype=int),
-                       q0: wp.array(dtype=wp.vec2), q1: wp.array(dtype=wp.vec2),
-                       cdf: wp.array(dtype=float), total_length: float,
-                       vel: wp.array(dtype=wp.vec3), cam_vel: wp.array(dtype=wp.vec3),
-                       adj_image: wp.array(dtype=wp.vec3),
-                       out_image: wp.array(dtype=wp.vec3),
-                       g_vertices: wp.array(dtype=wp.vec3), g_frame: wp.array(dtype=wp.vec3),
-                       stats: wp.array(dtype=int)):
-    """Term (B) at the camera: one thread per edge sample from bopt.sample_begin on.
-
-    e_v0/e_v1, q0/q1: the candidate edges' world endpoints and their clipped film segments;
-    cdf: inclusive CDF over their film lengths (total_length pixels in all). Forward:
-    out_image (all pixels) += the sample's ∂I/∂π·direction; reverse: adj_image (all pixels).
-    """
-    i = bopt.sample_begin + wp.tid()
-    rng = wp.rand_init(int(wp.rand_init(bopt.seed + CAMERA_EDGE_SEED, 0)), i)
-    u = wp.randf(rng)
+@wp.func
+def pick_camera_edge(cdf: wp.array(dtype=float), u: float) -> int:
+    """The first index whose inclusive CDF value is >= u (binary search)."""
     lo = int(0)
     hi = cdf.shape[0] - 1
     while lo < hi:
@@ -718,46 +817,66 @@ def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
             lo = mid + 1
         else:
             hi = mid
-    e = lo
-    qa = q0[e]
-    qb = q1[e]
+    return lo
+
+
+@wp.func
+def camera_edge_point(cam: Camera, a: wp.vec3, b: wp.vec3, q: wp.vec2):
+    """The point p = a + t (b - a) of edge (a, b) on the camera ray through film point q:
+    where that ray meets the plane (camera origin, a, b). Returns (t, 1), or (0, 0) if the
+    ray is parallel to the edge."""
+    oc = cam.frame[0]
+    oq, w = camera_ray(cam, q[0], q[1])
+    n = wp.cross(a - oc, b - oc)
+    den = wp.dot(wp.cross(b - a, w), n)
+    if den == 0.0:
+        return 0.0, 0
+    return wp.clamp(-wp.dot(wp.cross(a - oc, w), n) / den, 0.0, 1.0), 1
+
+
+@wp.kernel(enable_backward=False)
+def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
+                       opt: Options, bopt: BoundaryOptions, ce: CameraEdges, lin: Linear):
+    """Term (B) at the camera: one thread per edge sample from bopt.sample_begin on.
+
+    An edge point q is drawn uniformly in film length; ΔL from two camera rays at ±eps_px
+    across the projected edge, times the film velocity of the edge point across it, goes to
+    the pixel holding q. lin.image and lin.adj hold all pixels.
+    """
+    i = bopt.sample_begin + wp.tid()
+    rng = wp.rand_init(int(wp.rand_init(bopt.seed + CAMERA_EDGE_SEED, 0)), i)
+    e = pick_camera_edge(ce.cdf, wp.randf(rng))
+    qa = ce.q0[e]
+    qb = ce.q1[e]
     q = qa + wp.randf(rng) * (qb - qa)
-    seg = qb - qa
-    nimg = wp.normalize(wp.vec2(-seg[1], seg[0]))
+    along = qb - qa
+    nimg = wp.normalize(wp.vec2(-along[1], along[0]))
     px = int(wp.floor(q[0]))
     py = int(wp.floor(q[1]))
     if px < 0 or py < 0 or px >= cam.width or py >= cam.height:
         return
     pixel = py * cam.width + px
+    # W = ΔL across the edge / p(q), p(q) = 1 / (total film length) per sample
     qm = q - bopt.eps_px * nimg
     qp = q + bopt.eps_px * nimg
     om, dm = camera_ray(cam, qm[0], qm[1])
     op, dp = camera_ray(cam, qp[0], qp[1])
     Lm, rng = radiance(geo, bsdfs, media, em, opt, om, dm, cam.medium, 0, -1, 1, om, 0.0, rng)
     Lp, rng = radiance(geo, bsdfs, media, em, opt, op, dp, cam.medium, 0, -1, 1, op, 0.0, rng)
-    W = (Lm - Lp) * (total_length / float(bopt.n_camera))
+    W = (Lm - Lp) * (ce.total_length / float(bopt.n_camera))
     if finite3(W) == 0:
-        wp.atomic_add(stats, 0, 1)
+        wp.atomic_add(lin.stats, 0, 1)
         return
-    # the edge point on the camera ray through q
-    ia = e_v0[e]
-    ib = e_v1[e]
-    a = geo.vertices[ia]
-    b = geo.vertices[ib]
-    oc = cam.frame[0]
-    oq, w = camera_ray(cam, q[0], q[1])
-    n = wp.cross(a - oc, b - oc)
-    den = wp.dot(wp.cross(b - a, w), n)
-    if den == 0.0:
+    ia = ce.v0[e]
+    ib = ce.v1[e]
+    t, ok = camera_edge_point(cam, geo.vertices[ia], geo.vertices[ib], q)
+    if ok == 0:
         return
-    t = wp.clamp(-wp.dot(wp.cross(a - oc, w), n) / den, 0.0, 1.0)
-    p = a + t * (b - a)
+    p = geo.vertices[ia] + t * (geo.vertices[ib] - geo.vertices[ia])
+    # ℓ = n̂_film · q̇, the film velocity of the edge point across the projected edge
     if bopt.mode == MODE_FORWARD:
-        p_dot = (1.0 - t) * vel[ia] + t * vel[ib]
-        v = project_tangent(cam, cam_vel, p, p_dot)
-        wp.atomic_add(out_image, pixel, W * wp.dot(nimg, v))
+        v = project_tangent(cam, lin.cam_vel, p, edge_point_flow(lin.vel, ia, ib, t))
+        wp.atomic_add(lin.image, pixel, W * wp.dot(nimg, v))
     else:
-        s = wp.dot(adj_image[pixel], W)
-        g_p = project_adjoint(cam, g_frame, p, s * nimg)
-        wp.atomic_add(g_vertices, ia, (1.0 - t) * g_p)
-        wp.atomic_add(g_vertices, ib, t * g_p)
+        s = wp.dot(lin.adj[pixel], W)
+        edge_point_adjoint(lin.g_vertices, ia, ib, t, project_adjoint(cam, lin.g_frame, p, s * nimg))

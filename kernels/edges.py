@@ -14,9 +14,18 @@ null (index-matched) shapes are dropped: radiance is continuous across them.
 From a point y (docs/estimator.md §3, item 3) an edge is a candidate if it is a boundary edge, a
 silhouette (exactly one face faces y) or a crease with at least one face facing y (also with
 both faces away from y, unless the shape is opaque and one-sided: then it is hidden).
+
+The edge choice at a path vertex y (kernels/boundary.py, term (B)): candidates are weighted
+by the angle their arc subtends on the unit sphere around y (`edge_weight`). A point is
+drawn from a mixture (`ArcMixture`): uniformly over all arcs, or, with probability α,
+uniformly over the parts of the arcs inside the cones of the area emitters' bounding
+spheres seen from y (`Cones`, `cone_interval`), where visibility jumps carry the most
+radiance. Its density is exact in the arc-length measure (`sample_arc`), and `arc_point`
+turns (edge, φ) into the direction, the edge point and the plane normal N̂.
 """
 import warp as wp
 
+from .constants import PI
 from .geometry import Geometry, face_normal
 
 
@@ -69,3 +78,218 @@ def subtended_angle(a: wp.vec3, b: wp.vec3, y: wp.vec3) -> float:
     if c < 1.0e-7:
         return 0.0
     return wp.atan2(c, wp.dot(da, db) / (la * lb))
+
+
+# ----------------------------------------------------------------------------- edge choice
+@wp.struct
+class EdgeView:
+    """Where the edges are seen from (a path vertex y), and which of them count there."""
+    y: wp.vec3
+    face: int               # y's own face, -1 in a medium: its edges' arcs lie in its plane
+    include_static: int     # 1: static edges count too (y or an area emitter moves)
+    use_hemi: int           # 1: one-sided surface, only edges above the plane of hemi_n count
+    hemi_n: wp.vec3
+
+
+@wp.struct
+class Cones:
+    """Bounding spheres of the area emitters, (L,): the cones they subtend from y are where
+    a visibility jump carries the most radiance. radius <= 0: no emitter (L = 1)."""
+    center: wp.array(dtype=wp.vec3)
+    radius: wp.array(dtype=float)
+
+
+@wp.struct
+class ArcMixture:
+    """The density of an edge point seen from y, per unit arc length on the unit sphere:
+    p(φ on e) = (1 - α)/total + α · hits(e, φ)/total_light, a mixture of uniform over all
+    arcs (total: their summed length) and uniform over the arcs' parts inside the emitters'
+    cones (total_light: their summed length; hits: the cones that hold φ)."""
+    total: float
+    total_light: float
+    alpha: float
+
+
+@wp.func
+def edge_weight(geo: Geometry, edges: Edges, e: int, view: EdgeView) -> float:
+    """Selection weight of edge e from view.y: the angle it subtends, 0 if it cannot
+    contribute (static while nothing else moves, not a candidate, below a one-sided
+    surface, or an edge of y's own face, whose arc lies in that face's plane)."""
+    if view.include_static == 0 and edges.moves[e] == 0:
+        return 0.0
+    if view.face >= 0 and (edges.f0[e] == view.face or edges.f1[e] == view.face):
+        return 0.0
+    if edge_candidate(geo, edges, e, view.y) == 0:
+        return 0.0
+    a, b = edge_endpoints(geo, edges, e)
+    if view.use_hemi == 1:
+        if wp.dot(a - view.y, view.hemi_n) <= 0.0 and wp.dot(b - view.y, view.hemi_n) <= 0.0:
+            return 0.0
+    return subtended_angle(a, b, view.y)
+
+
+@wp.func
+def arc_frame(a: wp.vec3, b: wp.vec3, y: wp.vec3):
+    """The arc of edge (a, b) on the unit sphere around y: directions cos φ â + sin φ ĉ,
+    φ in [0, Θ]. Returns (â, ĉ, Θ, N̂ = unit normal of the plane (y, a, b))."""
+    da = wp.normalize(a - y)
+    db = wp.normalize(b - y)
+    n = wp.normalize(wp.cross(a - y, b - y))
+    theta = wp.atan2(wp.length(wp.cross(da, db)), wp.dot(da, db))
+    c = wp.normalize(wp.cross(n, da))          # in the plane, perpendicular to â, toward b̂
+    return da, c, theta, n
+
+
+@wp.func
+def cone_interval(da: wp.vec3, c: wp.vec3, theta: float, y: wp.vec3, center: wp.vec3,
+                  radius: float):
+    """The part [lo, hi] of the arc's φ-range [0, Θ] inside the cone from y around the
+    sphere (center, radius) (lo >= hi: empty). The whole arc if y is inside the sphere.
+
+    With ĉ_L the cone's axis and cos τ = sqrt(1 - (radius/dist)²) its half-angle:
+    cos φ (â·ĉ_L) + sin φ (ĉ·ĉ_L) = R cos(φ - φ₀) >= cos τ, so φ in φ₀ ± acos(cos τ / R)."""
+    v = center - y
+    dist = wp.length(v)
+    if radius <= 0.0:
+        return 0.0, 0.0
+    if dist <= radius * 1.0001:
+        return 0.0, theta
+    cl = v / dist
+    s = radius / dist
+    cos_t = wp.sqrt(1.0 - s * s)
+    A = wp.dot(da, cl)
+    B = wp.dot(c, cl)
+    R = wp.sqrt(A * A + B * B)
+    if R <= cos_t:
+        return 0.0, 0.0
+    delta = wp.acos(wp.min(cos_t / R, 1.0))
+    phi0 = wp.atan2(B, A)
+    lo = float(0.0)
+    hi = float(0.0)
+    for k in range(3):
+        shift = float(k - 1) * 2.0 * PI
+        l = wp.max(phi0 - delta + shift, 0.0)
+        h = wp.min(phi0 + delta + shift, theta)
+        if h > l:
+            lo = l
+            hi = h
+    return lo, hi
+
+
+@wp.func
+def arc_in_cones(geo: Geometry, edges: Edges, e: int, y: wp.vec3, cones: Cones, acc: float,
+                 target: float, u: float, phi: float):
+    """Runs over the parts [lo, hi] of edge e's arc inside the emitters' cones, adding
+    their lengths to acc. Returns (acc, number of the parts that hold φ, φ_pick): φ_pick =
+    lo + u (hi - lo) in the part where acc first exceeds target, -1 if none does.
+    Totals: acc = 0, target = inf; a draw: the running acc over the edges before e."""
+    a, b = edge_endpoints(geo, edges, e)
+    da, c, theta, n = arc_frame(a, b, y)
+    hits = int(0)
+    pick = float(-1.0)
+    for L in range(cones.center.shape[0]):
+        lo, hi = cone_interval(da, c, theta, y, cones.center[L], cones.radius[L])
+        if hi > lo and pick < 0.0:
+            acc = acc + (hi - lo)
+            if phi >= lo and phi <= hi:
+                hits = hits + 1
+            if acc > target:
+                pick = lo + u * (hi - lo)
+    return acc, hits, pick
+
+
+@wp.func
+def arc_mixture(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, light_frac: float) -> ArcMixture:
+    """The mixture's totals over all edges seen from view.y; α = light_frac where some arc
+    meets a cone (light_frac > 0), else 0. total = 0: no edge counts."""
+    total = float(0.0)
+    total_light = float(0.0)
+    for e in range(edges.count):
+        w = edge_weight(geo, edges, e, view)
+        total = total + w
+        if light_frac > 0.0 and w > 0.0:
+            tl, hits, pick = arc_in_cones(geo, edges, e, view.y, cones, 0.0, 1.0e30, 0.0, -1.0)
+            total_light = total_light + tl
+    mix = ArcMixture()
+    mix.total = total
+    mix.total_light = total_light
+    mix.alpha = wp.where(total_light > 0.0, light_frac, 0.0)
+    return mix
+
+
+@wp.func
+def choose_edge(geo: Geometry, edges: Edges, view: EdgeView, total: float, u: float) -> int:
+    """The edge whose cumulative weight first exceeds u·total (-1 if none)."""
+    target = u * total
+    acc = float(0.0)
+    chosen = int(-1)
+    last = int(-1)
+    for e in range(edges.count):
+        if chosen < 0:
+            w = edge_weight(geo, edges, e, view)
+            if w > 0.0:
+                last = e
+                acc = acc + w
+                if acc > target:
+                    chosen = e
+    if chosen < 0:
+        chosen = last
+    return chosen
+
+
+@wp.func
+def choose_light_arc(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, total: float,
+                     u: float, u2: float):
+    """An (edge, φ) with density 1/total over the arcs' parts inside the emitters' cones
+    (edge -1 if none)."""
+    target = u * total
+    acc = float(0.0)
+    chosen = int(-1)
+    phi = float(0.0)
+    for e in range(edges.count):
+        if chosen < 0:                 # (nested: Warp evaluates both sides of an `and`)
+            if edge_weight(geo, edges, e, view) > 0.0:
+                acc, hits, pick = arc_in_cones(geo, edges, e, view.y, cones, acc, target, u2, -1.0)
+                if pick >= 0.0:
+                    chosen = e
+                    phi = pick
+    return chosen, phi
+
+
+@wp.func
+def sample_arc(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, mix: ArcMixture,
+               u: wp.vec3):
+    """An edge point seen from view.y drawn from the mixture `mix` with the uniforms u:
+    u[0] picks the component, u[1] the edge, u[2] φ along the arc. Returns (edge or -1, φ,
+    p(φ) in the arc-length measure)."""
+    e = int(-1)
+    phi = float(0.0)
+    if u[0] < mix.alpha:
+        e, phi = choose_light_arc(geo, edges, view, cones, mix.total_light, u[1], u[2])
+    else:
+        e = choose_edge(geo, edges, view, mix.total, u[1])
+    if e < 0:
+        return e, phi, 0.0
+    if u[0] >= mix.alpha:
+        a, b = edge_endpoints(geo, edges, e)
+        phi = u[2] * subtended_angle(a, b, view.y)
+    pdf = (1.0 - mix.alpha) / mix.total
+    if mix.alpha > 0.0:
+        tl, hits, pick = arc_in_cones(geo, edges, e, view.y, cones, 0.0, 1.0e30, 0.0, phi)
+        pdf = pdf + mix.alpha * float(hits) / mix.total_light
+    return e, phi, pdf
+
+
+@wp.func
+def arc_point(a: wp.vec3, b: wp.vec3, y: wp.vec3, phi: float):
+    """The direction at angle φ along the arc of edge (a, b) seen from y, and the edge point
+    there. Returns (ω, N̂ (unit normal of the plane y, a, b), t (p = a + t (b - a)), r = |p - y|)."""
+    da, c, theta, n = arc_frame(a, b, y)
+    w = wp.cos(phi) * da + wp.sin(phi) * c
+    e = b - a
+    den = wp.dot(wp.cross(e, w), n)
+    t = -wp.dot(wp.cross(a - y, w), n) / den
+    t = wp.clamp(t, 0.0, 1.0)
+    p = a + t * e
+    r = wp.length(p - y)
+    return w, n, t, r

@@ -8,7 +8,8 @@ are functions of the scene's vertices and the camera frame, with sampling detach
   frame F = (origin, k_x·right, k_y·up, forward), (4,) vec3;
 - a hit x = o + t d on a triangle (a, b, c) along a ray (o, d);
 - the film position of a world point, `project` (camera_ray inverted);
-- a light point at fixed barycentrics on an emitter's triangle, `light_flow`.
+- a point at a fixed t along an edge, `edge_point_flow`, and a light point at fixed
+  barycentrics on an emitter's triangle, `light_flow`.
 
 For each there is a tangent (forward mode: velocities in, velocity of the result out) and
 an adjoint (reverse mode: the adjoint of the result in, adjoints of the inputs out, added
@@ -190,7 +191,21 @@ def project_adjoint(cam: Camera, g_frame: wp.array(dtype=wp.vec3), p: wp.vec3, g
     return g_v
 
 
-# ----------------------------------------------------------------------------- light points
+# ----------------------------------------------------------------------------- edge and light points
+@wp.func
+def edge_point_flow(vel: wp.array(dtype=wp.vec3), v0: int, v1: int, t: float) -> wp.vec3:
+    """Velocity ṗ = (1 - t) ȧ + t ḃ of the point p = a + t (b - a) of the edge between world
+    vertices v0 (a) and v1 (b), at a fixed t, for the vertex velocities vel (V,)."""
+    return (1.0 - t) * vel[v0] + t * vel[v1]
+
+
+@wp.func
+def edge_point_adjoint(g_vertices: wp.array(dtype=wp.vec3), v0: int, v1: int, t: float, g: wp.vec3):
+    """Reverse of edge_point_flow: adds the endpoints' adjoints for the adjoint g of ṗ."""
+    wp.atomic_add(g_vertices, v0, (1.0 - t) * g)
+    wp.atomic_add(g_vertices, v1, t * g)
+
+
 @wp.func
 def light_flow(geo: Geometry, vel: wp.array(dtype=wp.vec3), lface: int, b1: float, b2: float) -> wp.vec3:
     """Velocity ẋ_L = (1 - b1 - b2) ȧ + b1 ḃ + b2 ċ of the light point with barycentrics

@@ -23,7 +23,7 @@ import warp as wp
 from . import kernel_cache
 from .edge_table import build_edge_arrays, vertex_range
 from .kernels import boundary as K
-from .kernels.edges import Edges
+from .kernels.edges import Cones, Edges
 from .launch import row_chunks, run_tasks
 from .placement import camera_frame, project, world_vertices
 from .render import make_options
@@ -187,13 +187,12 @@ def camera_edges(arrays, V: np.ndarray, frame: np.ndarray, width: int, height: i
 @dataclass
 class _LaunchInputs:
     """What every boundary launch of one `BoundaryTerms._run` reads besides the scene."""
-    em_center: wp.array          # bounding spheres of the area emitters (_emitter_spheres)
-    em_radius: wp.array
+    cones: Cones                 # bounding spheres of the area emitters (_emitter_spheres)
     vel: wp.array                # velocities of the world vertices (forward mode)
     cam_vel: wp.array            # velocity of the camera frame (forward mode)
     adj_flat: np.ndarray | None  # (pixels, 3) image adjoint (reverse mode)
     full_adj: wp.array | None    # the same as a Warp array, for the camera edges
-    camera_edges: tuple | None   # _camera_edge_table()
+    camera_edges: K.CameraEdges | None   # _camera_edge_table()
 
 
 class BoundaryTerms:
@@ -252,7 +251,7 @@ class BoundaryTerms:
         b.max_vertices = SCRATCH_VERTICES
         return b
 
-    def _emitter_spheres(self, V: np.ndarray):
+    def _emitter_spheres(self, V: np.ndarray) -> Cones:
         """Bounding spheres (centres, radii) of the area emitters' live triangles."""
         centres, radii = [], []
         F = self.ds.faces_np
@@ -266,16 +265,18 @@ class BoundaryTerms:
             radii.append(float(np.max(np.linalg.norm(p - c, axis=1))) * 1.0001 + 1e-9)
         if not centres:
             centres, radii = [np.zeros(3)], [-1.0]
-        return (wp.array(np.asarray(centres, np.float32), dtype=wp.vec3, device=self.device),
-                wp.array(np.asarray(radii, np.float32), dtype=float, device=self.device))
+        cones = Cones()
+        cones.center = wp.array(np.asarray(centres, np.float32), dtype=wp.vec3, device=self.device)
+        cones.radius = wp.array(np.asarray(radii, np.float32), dtype=float, device=self.device)
+        return cones
 
     def _anything_moves(self) -> bool:
         return bool(self.cam_moves or self.vertex_moves.any())
 
     # ---------------------------------------------------------------- launches
-    def _camera_edge_table(self):
-        """The candidate edges seen from the camera (`camera_edges`) as Warp arrays
-        (v0, v1, q0, q1, cdf, total length), or None if there is none."""
+    def _camera_edge_table(self) -> K.CameraEdges | None:
+        """The candidate edges seen from the camera (`camera_edges`) for the kernel, or None
+        if there is none."""
         ds, dev = self.ds, self.device
         V = ds.geometry.vertices.numpy().astype(np.float64)
         frame = ds.camera.frame.numpy().astype(np.float64)
@@ -283,10 +284,11 @@ class BoundaryTerms:
                                 self.edge_moves, self.cam_moves, ds.faces_np, self.arrays["hidden_back"])
         if cam_list is None:
             return None
-        cv0, cv1, cq0, cq1, ccdf, ctot = cam_list
-        return (wp.array(cv0, dtype=int, device=dev), wp.array(cv1, dtype=int, device=dev),
-                wp.array(cq0, dtype=wp.vec2, device=dev), wp.array(cq1, dtype=wp.vec2, device=dev),
-                wp.array(ccdf, dtype=float, device=dev), ctot)
+        ce = K.CameraEdges()
+        ce.v0, ce.v1, ce.q0, ce.q1, ce.cdf = (wp.array(a, dtype=t, device=dev) for a, t in
+                                              zip(cam_list[:5], (int, int, wp.vec2, wp.vec2, float)))
+        ce.total_length = cam_list[5]
+        return ce
 
     def _path_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
         """boundary_path_kernel over pixels [b0, b1) into outputs (image, gV, gF, stats)."""
@@ -300,13 +302,13 @@ class BoundaryTerms:
             # counted in stats[1], and the launch runs again with twice as many (same random
             # numbers), so any depth is differentiated
             m = n * bopt.max_vertices if mode == K.MODE_REVERSE else 1
-            scratch = [wp.zeros(m, dtype=t, device=dev) for t in
-                       (wp.vec3, wp.vec3, float, int, wp.vec3, float, wp.vec3, wp.vec3)]
+            scratch = K.Scratch()
+            for field, t in (("o", wp.vec3), ("d", wp.vec3), ("t", float), ("face", int), ("g_y", wp.vec3),
+                             ("g_t", float), ("g_o", wp.vec3), ("g_d", wp.vec3)):
+                setattr(scratch, field, wp.zeros(m, dtype=t, device=dev))
             wp.launch(K.boundary_path_kernel, dim=n, device=dev,
                       inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
-                              self.edges, self.vmoves_wp, io.em_center, io.em_radius, io.vel, io.cam_vel,
-                              a] + scratch,
-                      outputs=outputs)
+                              self.edges, io.cones, self._linear(io, a, outputs), scratch])
             if int(outputs[3].numpy()[1]) == 0:
                 return
             bopt.max_vertices *= 2
@@ -321,8 +323,15 @@ class BoundaryTerms:
         a = io.full_adj if io.full_adj is not None else wp.zeros(1, dtype=wp.vec3, device=dev)
         wp.launch(K.camera_edge_kernel, dim=b1 - b0, device=dev,
                   inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
-                          *io.camera_edges, io.vel, io.cam_vel, a],
-                  outputs=outputs)
+                          io.camera_edges, self._linear(io, a, outputs)])
+
+    def _linear(self, io: _LaunchInputs, adj: wp.array, outputs: list) -> K.Linear:
+        """The kernels' Linear struct: what moves, the velocities, the pixel adjoints `adj`,
+        and the launch's outputs (image, gV, gF, stats)."""
+        lin = K.Linear()
+        lin.moves, lin.vel, lin.cam_vel, lin.adj = self.vmoves_wp, io.vel, io.cam_vel, adj
+        lin.image, lin.g_vertices, lin.g_frame, lin.stats = outputs
+        return lin
 
     def _run(self, mode: int, vel: np.ndarray | None, cam_vel: np.ndarray | None,
              adj: np.ndarray | None):
@@ -341,9 +350,8 @@ class BoundaryTerms:
             if cam_table is not None:
                 n_cam = self.sppe * self.W * self.H
                 tasks += [("camera", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
-        em_center, em_radius = self._emitter_spheres(ds.geometry.vertices.numpy().astype(np.float64))
         io = _LaunchInputs(
-            em_center=em_center, em_radius=em_radius,
+            cones=self._emitter_spheres(ds.geometry.vertices.numpy().astype(np.float64)),
             vel=wp.array((vel if vel is not None else zeros_v).astype(np.float32), dtype=wp.vec3, device=dev),
             cam_vel=wp.array((cam_vel if cam_vel is not None else np.zeros((4, 3))).astype(np.float32),
                              dtype=wp.vec3, device=dev),
