@@ -1,5 +1,5 @@
 """The placement maths of `kernels/placement.py` (and the film projection of
-`kernels/boundary.py`) in float64 numpy, for the host: emitter area tables, the edge
+`kernels/tangents.py`) in float64 numpy, for the host: emitter area tables, the edge
 velocities of the boundary terms and the camera-edge table. tests/test_placement.py checks
 each function against its Warp kernel.
 
