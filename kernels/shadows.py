@@ -24,7 +24,7 @@ uniform), docs/shadows.md derives
     Y     = T(c, x) at the camera; β_y fs(y)|cos| (or β_y fp) T(y, x) at a vertex y
 
 ∂π φ is taken at fixed ξ (sampling is detached, docs/estimator.md §3.1), so ẋ is the motion
-of the hit of a fixed ray (kernels.boundary.hit_tangent), and the term is linear in the
+of the hit of a fixed ray (kernels.tangents.hit_tangent), and the term is linear in the
 velocities of p, a, b, the receiver's vertices and y (or the camera frame). Forward mode
 evaluates it for given velocities; reverse mode adds adjoints to the vertices, the camera
 frame and the lights' positions.
@@ -36,8 +36,7 @@ the free-flight distance), and shadow lines seen through delta (smooth) vertices
 """
 import warp as wp
 
-from .boundary import (MODE_FORWARD, BoundaryOptions, camera_ray_adjoint, camera_ray_tangent,
-                       finite3, hit_adjoint, hit_tangent, project, scatter_value)
+from .boundary import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex, edge_vertex, scatter_value
 from .bsdf import BSDFs, bsdf_eval
 from .camera import Camera, camera_ray
 from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC, BSDF_NULL, EMITTER_SPOT
@@ -46,6 +45,7 @@ from .emitters import Emitters, spot_falloff
 from .geometry import Geometry, face_normal, find_face, medium_after, ray_triangle, shading_normal
 from .media import STUCK_CROSSINGS, WALK_REACHED, Media, walk
 from .sampling import coordinate_system, to_local
+from .tangents import camera_ray_adjoint, camera_ray_tangent, finite3, hit_adjoint, hit_tangent, project
 from .volpath import VERTEX_SURFACE, Options
 
 SHADOW_CAMERA_SEED = wp.constant(15485863)   # offsets of the seeds of the shadow samples' streams
@@ -344,29 +344,33 @@ def shadow_camera_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
 
 @wp.func
 def shadow_vertex(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                  bopt: BoundaryOptions, sh: Shadows, vel: wp.array(dtype=wp.vec3),
-                  g_vertices: wp.array(dtype=wp.vec3), adj: wp.vec3, kind: int, y: wp.vec3,
-                  wi_view: wp.vec3, n_s: wp.vec3, beta: wp.vec3, medium: int, y_face: int,
-                  depth: int, y_dot: wp.vec3, stats: wp.array(dtype=int), rng: wp.uint32):
-    """Shadow lines seen from the path vertex y (surface or medium, `depth` events before
-    it, throughput `beta` arriving): `sh.samples` samples, in the direction measure of y.
+                  bopt: BoundaryOptions, sh: Shadows, lin: Linear, vx: MovingVertex,
+                  wi_view: wp.vec3, rng: wp.uint32):
+    """Shadow lines seen from the path vertex vx.y (surface or medium, vx.depth events
+    before it, throughput vx.beta arriving): `sh.samples` samples, in the direction measure
+    of y.
 
-    Forward: returns Σ W (-∂π φ) for the velocities `vel`, the lights' and ẏ = y_dot.
-    Reverse: adds to g_vertices and sh.g_light, and returns the adjoint of y.
+    Forward: returns Σ W (-∂π φ) for the velocities lin.vel, the lights' and ẏ = vx.y_dot.
+    Reverse: adds to lin.g_vertices and sh.g_light, and returns the adjoint of y.
     Returns (contribution RGB, g_y, rng)."""
+    vel = lin.vel
+    g_vertices = lin.g_vertices
+    stats = lin.stats
+    adj = vx.adj
+    kind = vx.kind
+    y = vx.y
+    beta = vx.beta
+    medium = vx.medium
+    y_face = vx.face
+    depth = vx.depth
+    y_dot = vx.y_dot
     contrib = wp.vec3(0.0)
     g_y = wp.vec3(0.0)
     if sh.count == 0 or depth + 2 >= opt.max_depth:    # NEE at x (depth + 1) needs depth + 2 < max_depth
         return contrib, g_y, rng
-    b = int(0)
-    frame = wp.identity(n=3, dtype=float)
-    wi_loc = wi_view
-    if kind == VERTEX_SURFACE:
-        if receiver_ok(bsdfs, geo, y_face) == 0:
-            return contrib, g_y, rng                    # a delta vertex: no direction integral
-        b = geo.shape_bsdf[geo.tri_shape[y_face]]
-        frame = coordinate_system(n_s)
-        wi_loc = to_local(frame, wi_view)
+    ev, scatters = edge_vertex(geo, bsdfs, media, opt, vx, wi_view, 0)   # its BSDF frame, as term (B)'s
+    if scatters == 0:
+        return contrib, g_y, rng                        # a delta vertex: no direction integral
     inv_m = 1.0 / float(sh.samples)
     for m in range(sh.samples):
         u = wp.randf(rng)
@@ -377,7 +381,7 @@ def shadow_vertex(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
                 v = x - y
                 r = wp.length(v)
                 w = v / r
-                f, pdf_w = scatter_value(geo, bsdfs, media, kind, y_face, b, frame, wi_view, wi_loc, medium, w)
+                f, pdf_w = scatter_value(bsdfs, media, ev, w)
                 if f[0] + f[1] + f[2] > 0.0:
                     med = medium
                     if kind == VERTEX_SURFACE:

@@ -19,7 +19,7 @@ import warp as wp
 import warp_rte as wr
 from warp_rte.kernels import shadows as S
 from warp_rte.kernels.camera import Camera
-from warp_rte.kernels.boundary import project
+from warp_rte.kernels.tangents import project
 from warp_rte.boundary import BoundaryTerms, velocities
 from warp_rte.upload import DeviceScene
 
