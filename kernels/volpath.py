@@ -74,7 +74,7 @@ class PathStates:
 @wp.struct
 class PixelCopies:
     """Per-pixel copies of the live arrays one derivative image differentiates
-    (warp_rte.differentiate.derivative_image). Row r of a field is the copy that the paths of
+    (warp_rte.derivative_images). Row r of a field is the copy that the paths of
     pixel opt.pixel_begin + r read, so the adjoint that lands in row r is that pixel's alone,
     and one adjoint launch gives every pixel's derivative. A field with no rows (shape
     (0, 1)) is not copied: the paths read the scene's own array. Fields are named

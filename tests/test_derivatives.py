@@ -60,7 +60,7 @@ SCENES = Path(__file__).resolve().parent.parent / "examples" / "scenes"
 
 
 # Every kind of live array a derivative image copies per pixel (kernels/volpath.py,
-# PixelCopies), and each way warp_rte.differentiate.pixel_tangents finds its velocity: the
+# PixelCopies), and each way warp_rte.derivative_images.pixel_tangents finds its velocity: the
 # parameter's own array (RGB, scalar, scalar stored as RGB, a density grid), the float64
 # placement maths (shape and sensor poses), and the setup tape (emitter and medium poses,
 # angles given in degrees).
@@ -94,7 +94,7 @@ def test_derivative_image_is_the_same_whatever_the_chunking(monkeypatch):
     """One pixel a chain (the copies' memory cap) and two samples a chain (sample batches)
     give the image of the default chunking, to float rounding: the chunks only regroup
     the same paths."""
-    import warp_rte.differentiate as dm
+    import warp_rte.derivative_images as dm
     scene = small(str(SCENES / "fog_spot.xml"), 8)
     kw = dict(direction=(1.0, 0.0, 0.5), spp=4, seed=3, boundary=False, threads=1)
     ref_img = wr.derivative_image(scene, "spot.translate", **kw)

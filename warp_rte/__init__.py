@@ -7,7 +7,8 @@
     g = gradient(scene, image_adjoint, ["fog.sigma_t"], spp=64, boundary=False)
     image = render_wp(scene, {"fog.sigma_t": s}, spp=64)  # a wp.array, on the active wp.Tape
 """
-from .differentiate import derivative_image, gradient
+from .derivative_images import derivative_image
+from .differentiate import gradient
 from .image_io import read_image, write_image
 from .loader import SceneError, load_dict, load_file
 from .render import NonFiniteResultError, render

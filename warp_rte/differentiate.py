@@ -1,4 +1,5 @@
-"""Derivatives of the image: `gradient` (reverse mode) and `derivative_image` (per pixel).
+"""Derivatives of the image in reverse mode: `gradient`, and the `Differentiator` that
+warp_rte.derivative_images runs per pixel.
 
 Both run the same estimator, `kernels.volpath.path_segment_kernel`, in reverse mode (term
 (A), docs/gradient.md): a chain of launches of GRAD_SEGMENT scattering events each, run
@@ -13,7 +14,7 @@ pass of the scene-setup kernels, recorded on a `wp.Tape`.
 With `boundary=True`, geometric parameters (shape and sensor poses, vertex positions, fov)
 also get terms (B) and (C) (warp_rte.boundary): in `gradient` as adjoints of the world
 vertices and camera frame, added to the interior ones before that same backward pass; in
-`derivative_image` in forward mode, from the velocities of those arrays.
+warp_rte.derivative_images in forward mode, from the velocities of those arrays.
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from typing import Iterable, Sequence
 import numpy as np
 import warp as wp
 
-from .boundary import BoundaryTerms, velocities
+from .boundary import BoundaryTerms
 from .kernels.bsdf import BSDFs
 from .kernels.camera import Camera
 from .kernels.emitters import Emitters
@@ -42,8 +43,6 @@ from .upload import DeviceScene
 SAMPLES_PER_LAUNCH = 4096
 # Paths one thread of the path kernel follows (path_segment_kernel says why).
 PATHS_PER_THREAD = 64
-# derivative_image: bytes of pixel copies (values and gradients) one worker may hold.
-PIXEL_COPY_BYTES = 256 * 2**20
 
 _GEOMETRIC = {"shape": ("translate", "rotate", "vertex_positions"),
               "sensor": ("translate", "rotate", "fov"),
@@ -173,7 +172,7 @@ class _Adjoints:
         made = [_struct_view(cls, s) for cls, s in _scene_structs(ds)]
         self.structs = [m[0] for m in made]
         self._grads = [g for m in made for g in m[1].values()]
-        self.copies = _no_copies(ds.device) if copies is None else copies
+        self.copies = no_copies(ds.device) if copies is None else copies
         self.copies_of = copies_of or {}      # derivative_image: {field: (rows array, velocity)}
         self._states: dict[tuple[int, int], tuple[PathStates, wp.array]] = {}
         self.launches: dict[tuple[int, int, bool], wp.Launch] = {}   # see Differentiator._launch
@@ -348,161 +347,7 @@ def gradient(scene: Scene, image_adjoint: np.ndarray, params: Sequence[str],
     return grads
 
 
-def derivative_image(scene: Scene, param: str, direction=None, spp: int | None = None,
-                     seed: int = 0, boundary: bool = True, sensor: str | None = None,
-                     threads: int | None = None, progress: bool = False,
-                     device: str = "cpu", sppe: int | None = None,
-                     sppse: int | None = None) -> np.ndarray:
-    """Per-pixel derivative ∂I/∂π · direction, computed by the estimator (not by finite
-    differences). Returns (H, W, 3) float32.
-
-    direction: required for a vector parameter (same shape as the value); a scalar
-    parameter's direction defaults to 1.
-    Term (A) takes one adjoint launch per channel for a chain of pixels: each pixel's paths
-    read their own copies of the live arrays the parameter moves (`PixelCopies`), and
-    pixel p's derivative is Σ_k ∂I_p/∂x_k · ẋ_k over the adjoint of its copy, with ẋ the
-    velocity of the live arrays (`pixel_tangents`). With `boundary=True`, a geometric
-    parameter also gets terms (B) and (C), in forward mode from the same velocities of the
-    world vertices and camera frame (`sppe`, `sppse`: see `gradient`).
-    """
-    geometric = _check_boundary(scene, [param], boundary)
-    value = scene.params[param]
-    if direction is None:
-        if np.ndim(value) != 0:
-            raise ValueError(f"{param} has shape {np.shape(value)}: pass a direction of that shape")
-        direction = 1.0
-    direction = np.asarray(direction, dtype=np.float64)
-    if direction.shape != np.shape(value):
-        raise ValueError(f"direction has shape {direction.shape}; {param} has shape {np.shape(value)}")
-    if not np.all(np.isfinite(direction)):
-        raise ValueError(f"direction {direction.tolist()} for {param} contains NaN or inf")
-    D = Differentiator(scene, [param], spp, seed, sensor, threads, device)
-    e, se = _edge_counts(D.spp, sppe, sppse, D.W * D.H)
-    tangents = pixel_tangents(D, param, direction)
-    n_pix = D.W * D.H
-    out = np.zeros((n_pix, 3), np.float64)
-    row_bytes = sum(2 * live.capacity for live, _ in tangents.values())   # a row's values and gradients
-    rows = max(1, min(n_pix, SAMPLES_PER_LAUNCH // min(D.spp, SAMPLES_PER_LAUNCH),
-                      PIXEL_COPY_BYTES // max(row_bytes, 1)))
-    chunks = [(p, min(p + rows, n_pix)) for p in range(0, n_pix, rows)]
-
-    def work(chunk: tuple[int, int], buf: _Adjoints) -> None:
-        p0, p1 = chunk
-        count = max(1, min(D.spp, SAMPLES_PER_LAUNCH // (p1 - p0)))
-        for s0 in range(0, D.spp, count):
-            c = min(count, D.spp - s0)
-            opt, states = D.trace(p0, p1, s0, c, buf)
-            for ch in range(3):                    # one adjoint chain a channel
-                for rows_arr, _ in buf.copies_of.values():
-                    rows_arr.grad.zero_()
-                seed_ch = np.zeros(((p1 - p0) * c, 3), np.float32)
-                seed_ch[:, ch] = 1.0 / D.spp
-                D.backprop(opt, states, seed_ch, buf)
-                for rows_arr, v in buf.copies_of.values():
-                    g = rows_arr.grad.numpy()[:p1 - p0].reshape(p1 - p0, -1)
-                    out[p0:p1, ch] += g.astype(np.float64) @ v.reshape(-1)
-
-    if tangents:                               # else the interior term is zero
-        run_tasks(work, chunks, D.threads, progress, "derivative image",
-                  worker_state=lambda: _Adjoints(D.ds, *_pixel_copies(D.ds, tangents, rows)))
-    img = out.reshape(D.H, D.W, 3).astype(np.float32)
-    if geometric:
-        terms = BoundaryTerms(D.ds, geometric, seed, e, se, D.threads)
-        img = img + terms.derivative_image_from(velocities(D.ds, param, np.asarray(direction)))
-    return check_finite_result(img, f"derivative image by {param}")
-
-
-# ----------------------------------------------------------------------- pixel copies
-_STRUCT_OF = {"geo": "geometry", "bsdfs": "bsdfs", "media": "media", "em": "emitters", "cam": "camera"}
-# Live arrays whose velocity comes from the float64 placement maths (warp_rte.boundary.velocities)
-# when a shape or sensor parameter moves them: the others are small, and go through the tape.
-_PLACED = ("geo_vertices", "geo_normals", "cam_frame")
-# At most this many elements of one live array are differentiated through the setup tape,
-# one backward pass each.
-TAPE_TANGENT_LIMIT = 4096
-
-
-def _copied_arrays(ds: DeviceScene):
-    """(PixelCopies field, the scene's live array it copies) for every field."""
-    for name in PixelCopies.vars:
-        if name != "rows":
-            prefix, field = name.split("_", 1)
-            yield name, getattr(getattr(ds, _STRUCT_OF[prefix]), field)
-
-
-def pixel_tangents(D: Differentiator, param: str, direction: np.ndarray) -> dict[str, tuple[wp.array, np.ndarray]]:
-    """{PixelCopies field: (live array, ẋ)}: the velocity ẋ = ∂x/∂π · direction (float64,
-    shaped like x.numpy()) of each live array x that the parameter moves, nonzero ones only.
-
-    - x is the parameter's own array: ẋ is `direction` at its entries (a scalar stored as
-      RGB moves all three channels);
-    - vertices, normals and camera frame under a shape or sensor pose: `velocities`
-      (float64 placement maths);
-    - any other x (emitter and medium poses, angles in degrees): one backward pass of the
-      scene-setup tape per element of x, ẋ_k = ∂x_k/∂leaf · direction (exact, as the tape).
-    """
-    ds = D.ds
-    kind = D.scene.params.entry(param)[0]
-    leaf, i0, count = ds.leaf(param)
-    placed = velocities(ds, param, direction) if kind in ("shape", "sensor") else {}
-    out = {}
-    for name, live in _copied_arrays(ds):
-        if not live.requires_grad:
-            continue
-        if live is leaf:
-            v = np.zeros(live.numpy().shape)
-            v[i0:i0 + count] = direction.reshape(v[i0:i0 + count].shape) if direction.ndim else direction
-        elif name in _PLACED and id(live) in placed:
-            v = np.asarray(placed[id(live)], np.float64).reshape(live.numpy().shape)
-        elif name in _PLACED:
-            continue                            # not moved by this parameter
-        else:
-            v = _tape_tangent(D, live, leaf, i0, count, direction, f"{param}: {name}")
-        if np.any(v != 0):
-            out[name] = (live, v)
-    return out
-
-
-def _tape_tangent(D: Differentiator, live: wp.array, leaf: wp.array, i0: int, count: int,
-                  direction: np.ndarray, what: str) -> np.ndarray:
-    """ẋ = ∂x/∂leaf[i0:i0+count] · direction for the live array x, row by row of the Jacobian
-    (one backward pass of the setup tape per element of x)."""
-    shape = live.numpy().shape
-    size = int(np.prod(shape))
-    if size > TAPE_TANGENT_LIMIT:
-        raise ValueError(f"{what}: {size} elements to differentiate through the scene-setup tape; "
-                         f"at most {TAPE_TANGENT_LIMIT} are supported")
-    v = np.zeros(size)
-    for k in range(size):
-        seed = np.zeros(size, np.float32)
-        seed[k] = 1.0
-        D.tape.zero()
-        live.grad.assign(seed.reshape(shape))
-        D.tape.backward()
-        g = leaf.grad.numpy()[i0:i0 + count].astype(np.float64)
-        g = g.reshape(direction.shape) if direction.ndim else g.sum()   # a scalar as RGB: all channels
-        v[k] = float(np.sum(g * direction))
-    D.tape.zero()
-    return v.reshape(shape)
-
-
-def _pixel_copies(ds: DeviceScene, tangents: dict, rows: int) -> tuple[PixelCopies, dict]:
-    """A PixelCopies of `rows` rows for the fields in `tangents` (each row the live array's
-    values, with a gradient), empty elsewhere. Returns (copies, {field: (rows array, ẋ)})."""
-    pc = _no_copies(ds.device, fresh=True)
-    pc.rows = rows
-    copies_of = {}
-    for name, live in _copied_arrays(ds):
-        if name in tangents:
-            a = live.numpy()
-            arr = wp.array(np.broadcast_to(a, (rows,) + a.shape).copy(), dtype=live.dtype,
-                           device=ds.device, requires_grad=True)
-            setattr(pc, name, arr)
-            copies_of[name] = (arr, tangents[name][1])
-    return pc, copies_of
-
-
-def _no_copies(device: str, fresh: bool = False) -> PixelCopies:
+def no_copies(device: str, fresh: bool = False) -> PixelCopies:
     """A PixelCopies with no rows: the path kernel reads the scene's arrays (`gradient`)."""
     if not fresh and device in _EMPTY_COPIES:
         return _EMPTY_COPIES[device]
