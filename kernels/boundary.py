@@ -738,6 +738,7 @@ def sweep_back(geo: Geometry, lin: Linear, scratch: Scratch, base: int, n_v: int
 # ----------------------------------------------------------------------------- kernels
 # the shadow lines of point and spot lights (kernels/shadows.py uses the functions above)
 from .shadows import SHADOW_VERTEX_SEED, Shadows, shadow_vertex  # noqa: E402
+from .shadow_volumes import shadow_segment  # noqa: E402
 
 
 @wp.kernel(enable_backward=False)
@@ -794,12 +795,18 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
                 c, g_y, g_t, g_o, g_d, rng_b = vertex_terms(geo, bsdfs, media, em, opt, bopt, edges, cones, lin,
                                                             seg, v, rng_b)
                 acc = acc + c
-                # the shadow lines of point and spot lights seen from the vertex
-                if sh.count > 0 and (v.kind == VERTEX_SURFACE or v.kind == VERTEX_MEDIUM):
-                    rng_s = wp.rand_init(int(wp.rand_init(int(wp.rand_init(bopt.seed + SHADOW_VERTEX_SEED, pixel)), s)), n_v)
+                # the shadow lines of point and spot lights seen from the vertex, and their
+                # wedges crossed by the segment (kernels/shadow_volumes.py)
+                rng_s = wp.rand_init(int(wp.rand_init(int(wp.rand_init(bopt.seed + SHADOW_VERTEX_SEED, pixel)), s)), n_v)
+                if sh.count > 0 and sh.at_vertices == 1 and (v.kind == VERTEX_SURFACE or v.kind == VERTEX_MEDIUM):
                     c, gy, rng_s = shadow_vertex(geo, bsdfs, media, em, opt, bopt, sh, lin, v, -seg.d, rng_s)
                     acc = acc + c
                     g_y = g_y + gy
+                if sh.count > 0 and sh.in_media == 1:
+                    c, go, gd, rng_s = shadow_segment(geo, media, em, opt, sh, bopt.mode, lin, seg, v, rng_s)
+                    acc = acc + c
+                    g_o = g_o + go
+                    g_d = g_d + gd
                 if bopt.mode == MODE_REVERSE:
                     remember(scratch, base + n_v, seg, v, g_y, g_t, g_o, g_d)
                 # the next ray starts at y in a direction held fixed (sampling is detached)

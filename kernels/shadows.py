@@ -67,7 +67,9 @@ class Shadows:
     light_vel: wp.array(dtype=wp.vec3)    # (E,) ṗ of each emitter (forward mode)
     g_light: wp.array(dtype=wp.vec3)      # (E,) ∂loss/∂p (reverse mode, one buffer a launch)
     eps: float                            # side offset on the receiver, relative to |x - p|
-    samples: int                          # shadow samples per path vertex
+    samples: int                          # shadow samples per path vertex (and per medium segment)
+    at_vertices: int                      # 1: the term at path vertices (shadow_vertex)
+    in_media: int                         # 1: the term along medium segments (kernels/shadow_volumes.py)
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -147,12 +149,8 @@ def first_surface(geo: Geometry, o: wp.vec3, d: wp.vec3, t_min: float):
 
 
 @wp.func
-def sample_shadow_point(geo: Geometry, em: Emitters, sh: Shadows, u: float, u_t: float):
-    """A point on a shadow line: row k by its CDF (binary search), q = a + t (b - a) with
-    t = u_t, and the receiver: the first non-null surface along the ray from the light
-    through q, past q.
-
-    Returns (k, face (-1: none), t, x (on the face, live), b1, b2 (its barycentrics))."""
+def shadow_row(sh: Shadows, u: float) -> int:
+    """The row k whose inclusive CDF value is the first >= u (binary search): probability sh.pdf[k]."""
     lo = int(0)
     hi = sh.count - 1
     while lo < hi:
@@ -161,7 +159,17 @@ def sample_shadow_point(geo: Geometry, em: Emitters, sh: Shadows, u: float, u_t:
             lo = mid + 1
         else:
             hi = mid
-    k = lo
+    return lo
+
+
+@wp.func
+def sample_shadow_point(geo: Geometry, em: Emitters, sh: Shadows, u: float, u_t: float):
+    """A point on a shadow line: row k by its CDF, q = a + t (b - a) with
+    t = u_t, and the receiver: the first non-null surface along the ray from the light
+    through q, past q.
+
+    Returns (k, face (-1: none), t, x (on the face, live), b1, b2 (its barycentrics))."""
+    k = shadow_row(sh, u)
     p = em.position[sh.light[k]]
     a = geo.vertices[sh.v0[k]]
     b = geo.vertices[sh.v1[k]]
@@ -181,6 +189,37 @@ def sample_shadow_point(geo: Geometry, em: Emitters, sh: Shadows, u: float, u_t:
 
 
 @wp.func
+def point_light_value(em: Emitters, e: int, x: wp.vec3):
+    """What point or spot light e sends to x, I falloff / |x - p|² (RGB), with the unit
+    direction wl from x to its position p and r = |x - p|. Returns (value, wl, r)."""
+    v = em.position[e] - x
+    r = wp.length(v)
+    wl = v / r
+    I = em.radiance[e] / (r * r)
+    if em.type[e] == EMITTER_SPOT:
+        I = I * spot_falloff(em, e, wp.transpose(em.frame[e]) * (-wl))
+    return I, wl, r
+
+
+@wp.func
+def side_transmittance(geo: Geometry, media: Media, p: wp.vec3, x: wp.vec3, offset: wp.vec3,
+                       medium: int, face: int, rng: wp.uint32):
+    """T(x⁻, p) - T(x⁺, p), x± = x ± offset: the jump of the transmittance toward the light
+    at p across a shadow wedge, from points in `medium` (on `face`, or -1).
+    Returns (jump RGB, rng)."""
+    T = wp.vec3(0.0)
+    for side in range(2):
+        sgn = wp.where(side == 0, -1.0, 1.0)
+        xs = x + sgn * offset
+        vs = p - xs
+        rs = wp.length(vs)
+        outcome, fo, to, mo, logw, rng = walk(geo, media, xs, vs / rs, medium, face, rs * (1.0 - 1.0e-5), 0, rng)
+        if outcome == WALK_REACHED:
+            T = T - sgn * wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
+    return T, rng
+
+
+@wp.func
 def nee_jump(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, e: int, face: int,
              x: wp.vec3, b1: float, b2: float, wi_view: wp.vec3, medium: int, g_dir: wp.vec3,
              eps: float, rng: wp.uint32):
@@ -191,34 +230,19 @@ def nee_jump(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, e: int, fa
     the line and taken at x; only the transmittance (visibility) is taken on both sides.
     Returns (jump RGB, rng)."""
     b = geo.shape_bsdf[geo.tri_shape[face]]
-    p = em.position[e]
-    v = p - x
-    r = wp.length(v)
-    wl = v / r
+    I, wl, r = point_light_value(em, e, x)
     n_s = shading_normal(geo, face, b1, b2)
     frame = coordinate_system(n_s)
     f = bsdf_eval(bsdfs, b, to_local(frame, wi_view), to_local(frame, wl))
     jump = wp.vec3(0.0)
     if f[0] + f[1] + f[2] <= 0.0:
         return jump, rng
-    I = em.radiance[e] / (r * r)
-    if em.type[e] == EMITTER_SPOT:
-        I = I * spot_falloff(em, e, wp.transpose(em.frame[e]) * (-wl))
     if I[0] + I[1] + I[2] <= 0.0:
         return jump, rng
     n_g = face_normal(geo, face)
     lift = n_g * (wp.where(wp.dot(n_g, wl) > 0.0, 1.0, -1.0) * 1.0e-6 * (geo.scene_scale + r))
-    med = medium_after(geo, face, wl, medium)
-    delta = eps * r
-    T = wp.vec3(0.0)
-    for side in range(2):
-        sgn = wp.where(side == 0, -1.0, 1.0)
-        xs = x + (sgn * delta) * g_dir + lift
-        vs = p - xs
-        rs = wp.length(vs)
-        outcome, fo, to, mo, logw, rng = walk(geo, media, xs, vs / rs, med, face, rs * (1.0 - 1.0e-5), 0, rng)
-        if outcome == WALK_REACHED:
-            T = T - sgn * wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
+    T, rng = side_transmittance(geo, media, em.position[e], x + lift, (eps * r) * g_dir,
+                                medium_after(geo, face, wl, medium), face, rng)
     return wp.cw_mul(wp.cw_mul(f, I), T), rng
 
 
@@ -248,19 +272,40 @@ def shadow_sample_weight(geo: Geometry, em: Emitters, sh: Shadows, k: int, t: fl
 
 
 @wp.func
+def wedge_tangent(geo: Geometry, em: Emitters, sh: Shadows, vel: wp.array(dtype=wp.vec3), k: int,
+                  x: wp.vec3, x_dot: wp.vec3) -> float:
+    """-∂π φ of row k's wedge at the point x moving with ẋ, the edge and the light with
+    their velocities (vel (V,), sh.light_vel)."""
+    e = sh.light[k]
+    return -phi_dot(em.position[e], geo.vertices[sh.v0[k]], geo.vertices[sh.v1[k]], x,
+                    sh.light_vel[e], vel[sh.v0[k]], vel[sh.v1[k]], x_dot)
+
+
+@wp.func
+def wedge_adjoint(geo: Geometry, em: Emitters, sh: Shadows, g_vertices: wp.array(dtype=wp.vec3), k: int,
+                  x: wp.vec3, s: float) -> wp.vec3:
+    """Reverse of wedge_tangent for the adjoint s of its value: adds to the edge's vertices
+    (g_vertices (V,)) and the light (sh.g_light); returns the adjoint of x."""
+    e = sh.light[k]
+    ga, gb, gx, gp = phi_grads(em.position[e], geo.vertices[sh.v0[k]], geo.vertices[sh.v1[k]], x)
+    wp.atomic_add(g_vertices, sh.v0[k], -s * ga)
+    wp.atomic_add(g_vertices, sh.v1[k], -s * gb)
+    wp.atomic_add(sh.g_light, e, -s * gp)
+    return -s * gx
+
+
+@wp.func
 def shadow_forward(geo: Geometry, em: Emitters, sh: Shadows, vel: wp.array(dtype=wp.vec3),
                    k: int, face: int, x: wp.vec3, o: wp.vec3, d: wp.vec3, t_hit: float,
                    o_dot: wp.vec3, d_dot: wp.vec3) -> float:
     """-∂π φ at the receiver point x = o + t_hit d on `face`, the ray (o, d) moving with
     (ȯ, ḋ) and the face, edge and light with their velocities."""
-    e = sh.light[k]
     ia = geo.indices[3 * face + 0]
     ib = geo.indices[3 * face + 1]
     ic = geo.indices[3 * face + 2]
     td, x_dot = hit_tangent(o, d, geo.vertices[ia], geo.vertices[ib], geo.vertices[ic], t_hit,
                             o_dot, d_dot, vel[ia], vel[ib], vel[ic])
-    return -phi_dot(em.position[e], geo.vertices[sh.v0[k]], geo.vertices[sh.v1[k]], x,
-                    sh.light_vel[e], vel[sh.v0[k]], vel[sh.v1[k]], x_dot)
+    return wedge_tangent(geo, em, sh, vel, k, x, x_dot)
 
 
 @wp.func
@@ -269,12 +314,7 @@ def shadow_reverse(geo: Geometry, em: Emitters, sh: Shadows, g_vertices: wp.arra
                    s: float):
     """Reverse of shadow_forward for the adjoint s of -∂π φ: adds to the edge's vertices,
     the face's vertices and the light; returns the adjoints (g_o, g_d) of the ray."""
-    e = sh.light[k]
-    ga, gb, gx, gp = phi_grads(em.position[e], geo.vertices[sh.v0[k]], geo.vertices[sh.v1[k]], x)
-    wp.atomic_add(g_vertices, sh.v0[k], -s * ga)
-    wp.atomic_add(g_vertices, sh.v1[k], -s * gb)
-    wp.atomic_add(sh.g_light, e, -s * gp)
-    return hit_adjoint(geo, g_vertices, face, o, d, t_hit, -s * gx, 0.0)
+    return hit_adjoint(geo, g_vertices, face, o, d, t_hit, wedge_adjoint(geo, em, sh, g_vertices, k, x, s), 0.0)
 
 
 @wp.kernel(enable_backward=False)

@@ -196,11 +196,12 @@ class BoundaryTerms:
     terms: any of "camera", "vertex" (= "surface" + "medium": term (B) at surface and at
     medium vertices), "C"; for measuring what each part is worth. The shadow lines of
     point and spot lights (warp_rte.shadows) come with "camera" and "vertex", or alone as
-    "shadow_camera" and "shadow_vertex".
+    "shadow_camera" and "shadow_vertex"; their wedges crossed by medium segments of the
+    camera paths (kernels/shadow_volumes.py) are "shadow_volume".
     """
 
     def __init__(self, ds: DeviceScene, params, seed: int, sppe: int, sppse: int,
-                 threads: int, edge_samples: int = EDGE_SAMPLES, terms=("camera", "vertex", "C"),
+                 threads: int, edge_samples: int = EDGE_SAMPLES, terms=("camera", "vertex", "C", "shadow_volume"),
                  light_frac: float = LIGHT_FRAC):
         self.ds = ds
         self.scene = ds.scene
@@ -295,8 +296,8 @@ class BoundaryTerms:
         a = wp.array(io.adj_flat[b0:b1] if io.adj_flat is not None else np.zeros((n, 3), np.float32),
                      dtype=wp.vec3, device=dev)
         sh, outputs[4] = self.shadows.struct(io.light_vel)
-        if not self.terms & {"vertex", "surface", "medium", "shadow_vertex"}:
-            sh.count = 0
+        sh.at_vertices = int(bool(self.terms & {"vertex", "surface", "medium", "shadow_vertex"}))
+        sh.in_media = sh.in_media * int("shadow_volume" in self.terms)
         while True:
             # reverse mode keeps each path's vertices; a path longer than the scratch is
             # counted in stats[1], and the launch runs again with twice as many (same random
@@ -352,7 +353,7 @@ class BoundaryTerms:
         zeros_v = np.zeros((nV, 3), np.float32)
         adj_flat = None if adj is None else np.ascontiguousarray(adj.reshape(-1, 3), np.float32)
         tasks = []
-        if self._anything_moves() and self.terms & {"vertex", "surface", "medium", "C", "shadow_vertex"} \
+        if self._anything_moves() and self.terms & {"vertex", "surface", "medium", "C", "shadow_vertex", "shadow_volume"} \
                 and self.sppse > 0:
             tasks += [("path", r0 * self.W, r1 * self.W) for r0, r1 in row_chunks(self.H)]
         cam_table = None

@@ -33,6 +33,7 @@ from .kernels.volpath import PathStates, PixelCopies, path_segment_kernel
 from .launch import default_threads, row_chunks, run_tasks
 from .render import INT32_MAX, check_film, check_finite_result, check_spp_seed, is_int, make_options
 from .scene import Scene
+from .shadows import has_media
 from .upload import DeviceScene
 
 # Fields whose change moves a visibility discontinuity: their derivative has boundary terms
@@ -74,12 +75,11 @@ def _limits_hit(scene: Scene) -> list[str]:
     """What the derivatives of moving geometry still miss in this scene (README, "Not
     covered"), one sentence each; empty where nothing is missed."""
     out = []
-    has_media = (any(sh.interior is not None or sh.exterior is not None for sh in scene.shapes)
-                 or any(getattr(s, "medium", None) is not None for s in scene.sensors))
-    if has_media and any(e.type in ("point", "spot") for e in scene.emitters):
-        out.append("the shadow volumes of point and spot lights inside media (where next-event "
-                   "estimation at medium vertices jumps along a ray) have no boundary term; "
-                   "shadow lines on surfaces are covered (warp_rte.shadows)")
+    grids = sorted(m.id for m in scene.media if m.type != "homogeneous")
+    if grids and has_media(scene) and any(e.type in ("point", "spot") for e in scene.emitters):
+        out.append(f"the shadow volumes of point and spot lights inside the heterogeneous media "
+                   f"{grids}: their boundary term (kernels/shadow_volumes.py) runs there, but is "
+                   "checked against finite differences in homogeneous media only")
     smooth = sorted({sh.bsdf.id for sh in scene.shapes
                      if sh.bsdf is not None and sh.bsdf.type in ("dielectric", "conductor")})
     if smooth:

@@ -3,7 +3,8 @@
 `ShadowTerms` builds the table of shadow edges (rows: a point or spot light, and an edge
 that is a boundary edge or a silhouette seen from it), chosen in proportion to the angle
 the edge subtends at the light, and runs the camera term (`shadow_camera_kernel`) in
-sample chunks. The term at path vertices runs inside kernels.boundary's path kernel, which
+sample chunks. The term at path vertices, and the term of the wedges that medium segments
+cross (kernels/shadow_volumes.py), run inside kernels.boundary's path kernel, which
 `warp_rte.boundary.BoundaryTerms` launches with the `Shadows` struct made here; the
 lights' velocities travel in the velocity dict under id(emitters.position), their adjoints
 come back under the same key.
@@ -19,7 +20,7 @@ from .render import make_options
 from .scene import Scene
 from .upload import DeviceScene
 
-__all__ = ["ShadowTerms", "shadow_table", "light_velocities", "moving_lights", "EPS_SIDE"]
+__all__ = ["ShadowTerms", "shadow_table", "light_velocities", "moving_lights", "has_media", "EPS_SIDE"]
 
 EPS_SIDE = 1.0e-4         # side offset across a shadow line, relative to the distance to the light
 CHUNK = 8192              # camera shadow samples per launch
@@ -28,6 +29,12 @@ CHUNK = 8192              # camera shadow samples per launch
 def _index(items, obj) -> int:
     """Position of obj in items by identity (dataclasses holding arrays cannot be compared)."""
     return next(i for i, x in enumerate(items) if x is obj)
+
+
+def has_media(scene: Scene) -> bool:
+    """Whether a shape bounds a medium or the camera sits in one."""
+    return (any(sh.interior is not None or sh.exterior is not None for sh in scene.shapes)
+            or any(getattr(s, "medium", None) is not None for s in scene.sensors))
 
 
 def moving_lights(scene: Scene, params) -> list[int]:
@@ -110,6 +117,7 @@ class ShadowTerms:
         self.samples = int(samples)
         self.eps = float(eps)
         self.lights_move = bool(moving_lights(ds.scene, params))
+        self.in_media = int(has_media(ds.scene))
         light, v0, v1, pdf = shadow_table(ds, ds.edge_arrays)
         self.count = len(light)
         self.active = self.count > 0 and (self.lights_move or bool(cam_moves) or bool(np.any(vertex_moves)))
@@ -137,6 +145,8 @@ class ShadowTerms:
         s.g_light = wp.zeros(nE, dtype=wp.vec3, device=dev)
         s.eps = self.eps
         s.samples = self.samples
+        s.at_vertices = 1
+        s.in_media = self.in_media
         return s, s.g_light
 
     def load(self) -> None:
