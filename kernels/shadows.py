@@ -31,8 +31,8 @@ frame and the lights' positions.
 
 `shadow_camera_kernel` is the term at the camera (shadow lines on what the camera sees);
 `shadow_vertex` is the term at a path vertex, called by kernels.boundary's path kernel.
-Not covered: shadow wedges crossed by medium segments (NEE at medium vertices jumps along
-the free-flight distance), and shadow lines seen through delta (smooth) vertices.
+The wedges crossed by medium segments (shadow volumes) are kernels/shadow_volumes.py's.
+Not covered: shadow lines seen through delta (smooth) vertices.
 """
 import warp as wp
 
