@@ -381,16 +381,11 @@ def test_gradient_equals_adjoint_weighted_derivative_image(name, direction):
     assert np.isclose(lhs, float(np.sum(adj * img)), rtol=1e-4, atol=1e-5), (lhs, float(np.sum(adj * img)))
 
 
-def test_light_poses_are_accepted_and_grid_media_warn():
-    """No error for the poses of point and spot lights with boundary=True, and no warning
-    without media or with a homogeneous one (its shadow volumes are covered,
-    tests/test_shadow_volumes.py); with a density grid, the unchecked case is named."""
+def test_light_poses_are_accepted_and_media_do_not_warn():
+    """No error for the poses of point and spot lights with boundary=True, and no warning,
+    with or without media: their shadow volumes in homogeneous and in grid media are
+    covered (tests/test_shadow_volumes.py)."""
     scene = spot_shadow(8)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        wr.derivative_image(scene, "light.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
-        wr.derivative_image(scene, "light.rotate", direction=(0.1, 0, 0), spp=1, sppe=1, sppse=1)
-        wr.derivative_image(scene, "occluder.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
 
     def fog(interior):
         return wr.load_dict({
@@ -402,11 +397,12 @@ def test_light_poses_are_accepted_and_grid_media_warn():
                     "interior": interior},
             "light": {"type": "point", "position": [0, 0, 2], "intensity": 5.0}})
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        wr.derivative_image(fog({"type": "homogeneous", "sigma_t": 1.0, "albedo": 0.5}), "light.translate",
-                            direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
     grid = {"type": "heterogeneous", "id": "smoke", "albedo": 0.5,
             "sigma_t": {"type": "gridvolume", "data": np.full((3, 3, 3), 1.0, np.float32)}}
-    with pytest.warns(UserWarning, match="shadow volumes of point and spot lights inside the heterogeneous media"):
-        wr.derivative_image(fog(grid), "light.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        wr.derivative_image(scene, "light.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
+        wr.derivative_image(scene, "light.rotate", direction=(0.1, 0, 0), spp=1, sppe=1, sppse=1)
+        wr.derivative_image(scene, "occluder.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)
+        for interior in ({"type": "homogeneous", "sigma_t": 1.0, "albedo": 0.5}, grid):
+            wr.derivative_image(fog(interior), "light.translate", direction=(1, 0, 0), spp=1, sppe=1, sppse=1)

@@ -6,8 +6,9 @@ Unit checks: where a line crosses a shadow wedge, and how fast that crossing mov
 pass beside the wedge or between the light and the edge do not cross it.
 
 Statistical checks: a spot light above a fog box shines on a thin occluder inside it; the
-shadow volume below the occluder is seen by the camera through the fog. The derivative of
-the image sum and of four tiles by the light's and the occluder's translation, against
+shadow volume below the occluder is seen by the camera through the fog (homogeneous, and
+a density grid). The derivative of the image sum and of four tiles by the light's, the
+occluder's and the camera's translation, against
 central finite differences with common random numbers, z-scores from per-seed standard
 errors; the same estimate without the new term fails the comparison.
 """
@@ -100,17 +101,30 @@ def test_lines_beside_the_wedge_do_not_cross_it(s_range, u_range):
 
 
 # --------------------------------------------------------------------------- against FD
-def fog_spot(res=16, max_depth=2):
+HOMOGENEOUS = {"type": "homogeneous", "sigma_t": 1.0, "albedo": 0.8}
+
+
+def density_grid():
+    """A heterogeneous fog of the same box: σt from 0.1 to 1.4 over a 6³ grid."""
+    z, y, x = np.meshgrid(*[np.linspace(-1, 1, 6)] * 3, indexing="ij")
+    return {"type": "heterogeneous", "id": "smoke", "albedo": 0.8,
+            "sigma_t": {"type": "gridvolume", "data": (0.6 + 0.5 * x + 0.3 * z * z).astype(np.float32),
+                        "to_world": [{"translate": [-0.5, -0.5, -0.5]}, {"scale": [2.0, 2.0, 1.8]},
+                                     {"translate": [0, 0, 0.5]}]}}
+
+
+def fog_spot(res=16, max_depth=2, interior=HOMOGENEOUS):
     """A spot light above a fog box (null boundary, σt = 1, albedo 0.8) lights a thin
-    occluder inside it; the camera sees the fog and the shadow volume below the occluder."""
+    occluder inside it; the camera sees the fog and the shadow volume below the occluder.
+    The light is outside the fog: NEE from fog points near a point light has infinite
+    variance (1/r² integrated over the volume around it), and so would both estimates."""
     return wr.load_dict({
         "type": "scene", "integrator": {"type": "volpath", "max_depth": max_depth},
         "camera": {"type": "perspective", "fov": 40,
                    "to_world": {"lookat": {"origin": [0, -4.5, 1.2], "target": [0, 0, 0.5], "up": [0, 0, 1]}},
                    "film": {"type": "hdrfilm", "width": res, "height": res}},
         "box": {"type": "cube", "to_world": [{"scale": [1.0, 1.0, 0.9]}, {"translate": [0, 0, 0.5]}],
-                "bsdf": {"type": "null"},
-                "interior": {"type": "homogeneous", "sigma_t": 1.0, "albedo": 0.8}},
+                "bsdf": {"type": "null"}, "interior": interior},
         "occluder": {"type": "cube", "to_world": [{"scale": [0.3, 0.3, 0.1]}, {"translate": [0.1, 0, 0.8]}],
                      "bsdf": {"type": "diffuse", "reflectance": 0.5}},
         "light": {"type": "spot", "intensity": 40.0, "cutoff_angle": 50, "beam_width": 35,
@@ -132,20 +146,26 @@ def _volume_term(scene, name, d, seeds, tile):
 
 
 # light: down toward the occluder (its shadow widens); occluder: up toward the light;
-# camera: its rays cross the wedges elsewhere (slow: the fog box's own edges make it noisy)
-@pytest.mark.parametrize("name,direction", [("light.translate", (0.3, 0.0, -1.0)),
-                                            ("occluder.translate", (0.3, 0.0, 1.0)),
-                                            pytest.param("camera.translate", (0.3, 0.2, 0.5),
-                                                         marks=pytest.mark.slow)])
-def test_shadow_volume_derivative_matches_finite_differences(name, direction):
+# camera: its rays cross the wedges elsewhere (slow: the fog box's own edges make it
+# noisy); the density grid (slow: delta and ratio tracking)
+SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("name,direction,grid,n", [
+    ("light.translate", (0.3, 0.0, -1.0), False, 12),
+    ("occluder.translate", (0.3, 0.0, 1.0), False, 12),
+    pytest.param("camera.translate", (0.3, 0.2, 0.5), False, 12, marks=SLOW),
+    pytest.param("light.translate", (0.3, 0.0, -1.0), True, 24, marks=SLOW),
+    pytest.param("occluder.translate", (0.3, 0.0, 1.0), True, 16, marks=SLOW)])
+def test_shadow_volume_derivative_matches_finite_differences(name, direction, grid, n):
     """∂/∂π of the image sum and of the four 8x8 tiles agree with FD (|z| < 4); without
     the shadow-volume term the same estimate fails (|z| > 6 somewhere)."""
-    scene = fog_spot(16)
+    scene = fog_spot(16, interior=density_grid() if grid else HOMOGENEOUS)
     d = np.asarray(direction, np.float64)
-    seeds = range(12)
+    seeds = range(n)
     fd = fd_stats(scene, name, d, 1e-2, 1024, [100 + s for s in seeds], 8)
     with warnings.catch_warnings():
-        warnings.simplefilter("error")                # homogeneous media: nothing is missed
+        warnings.simplefilter("error")                # nothing in this scene is missed
         ours = our_stats(scene, name, d, seeds, 8, spp=32, sppe=16, sppse=4)
     _report(name, ours, fd)
     assert abs(_z(ours[0], fd[0])) < 4.0

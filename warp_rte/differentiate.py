@@ -33,7 +33,6 @@ from .kernels.volpath import PathStates, PixelCopies, path_segment_kernel
 from .launch import default_threads, row_chunks, run_tasks
 from .render import INT32_MAX, check_film, check_finite_result, check_spp_seed, is_int, make_options
 from .scene import Scene
-from .shadows import has_media
 from .upload import DeviceScene
 
 # Fields whose change moves a visibility discontinuity: their derivative has boundary terms
@@ -75,11 +74,6 @@ def _limits_hit(scene: Scene) -> list[str]:
     """What the derivatives of moving geometry still miss in this scene (README, "Not
     covered"), one sentence each; empty where nothing is missed."""
     out = []
-    grids = sorted(m.id for m in scene.media if m.type != "homogeneous")
-    if grids and has_media(scene) and any(e.type in ("point", "spot") for e in scene.emitters):
-        out.append(f"the shadow volumes of point and spot lights inside the heterogeneous media "
-                   f"{grids}: their boundary term (kernels/shadow_volumes.py) runs there, but is "
-                   "checked against finite differences in homogeneous media only")
     smooth = sorted({sh.bsdf.id for sh in scene.shapes
                      if sh.bsdf is not None and sh.bsdf.type in ("dielectric", "conductor")})
     if smooth:
