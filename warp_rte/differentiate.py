@@ -73,12 +73,6 @@ def _limits_hit(scene: Scene) -> list[str]:
     """What the derivatives of moving geometry still miss in this scene (README, "Not
     covered"), one sentence each; empty where nothing is missed."""
     out = []
-    has_media = (any(sh.interior is not None or sh.exterior is not None for sh in scene.shapes)
-                 or any(getattr(s, "medium", None) is not None for s in scene.sensors))
-    if has_media and any(e.type in ("point", "spot") for e in scene.emitters):
-        out.append("the shadow volumes of point and spot lights inside media (where next-event "
-                   "estimation at medium vertices jumps along a ray) have no boundary term; "
-                   "shadow lines on surfaces are covered (warp_rte.shadows)")
     smooth = sorted({sh.bsdf.id for sh in scene.shapes
                      if sh.bsdf is not None and sh.bsdf.type in ("dielectric", "conductor")})
     if smooth:
