@@ -17,11 +17,17 @@ both faces away from y, unless the shape is opaque and one-sided: then it is hid
 
 The edge choice at a path vertex y (kernels/boundary.py, term (B)): candidates are weighted
 by the angle their arc subtends on the unit sphere around y (`edge_weight`). A point is
-drawn from a mixture (`ArcMixture`): uniformly over all arcs, or, with probability α,
+drawn from a mixture (`ArcMixture`): in proportion to that angle, or, with probability α,
 uniformly over the parts of the arcs inside the cones of the area emitters' bounding
 spheres seen from y (`Cones`, `cone_interval`), where visibility jumps carry the most
-radiance. Its density is exact in the arc-length measure (`sample_arc`), and `arc_point`
-turns (edge, φ) into the direction, the edge point and the plane normal N̂.
+radiance. The edge is found by descending a tree over the edges (docs/edge_tree.md):
+each branch is taken in proportion to a cheap estimate of its children's weight from y
+(`node_importance`: summed length over distance, zero below a one-sided surface or, for
+the α part, outside the cones), and in a leaf (a few edges, or the whole table below
+warp_rte.edge_table.BRUTE_EDGES edges) the exact weights decide. So a sample costs
+O(log E) instead of O(E), and the density is still exact in the arc-length measure
+(`sample_arc`): the product of the branch probabilities times the share in the leaf.
+`arc_point` turns (edge, φ) into the direction, the edge point and the plane normal N̂.
 """
 import warp as wp
 
@@ -40,14 +46,27 @@ class Edges:
     hidden_back: wp.array(dtype=int)  # (E,) 1: opaque one-sided shape, both faces away -> hidden
     shape: wp.array(dtype=int)      # (E,) shape index
     moves: wp.array(dtype=int)      # (E,) 1: an endpoint moves with the parameters of this pass
+    # the edge tree (warp_rte.edge_table.build_edge_tree), (N,) nodes, node 0 the root:
+    order: wp.array(dtype=int)      # (E,) edge indices in tree order; node n holds order[begin:end]
+    node_begin: wp.array(dtype=int)
+    node_end: wp.array(dtype=int)
+    node_child: wp.array(dtype=int)  # first child (the second is child + 1), -1 for a leaf
+    node_skip: wp.array(dtype=int)   # the node visited after n's subtree in pre-order, -1: none
+    node_lo: wp.array(dtype=wp.vec3)  # box of the node's edges at the pose the tree was built for
+    node_hi: wp.array(dtype=wp.vec3)
+    node_moves: wp.array(dtype=int)   # how many of its edges move
+    node_axis: wp.array(dtype=wp.vec3)  # cone around its edges' face normals: axis, sin of the
+    node_sin_cone: wp.array(dtype=float)  # half-angle (widened by 1e-3; 1: half-angle >= π/2)
+    node_flags: wp.array(dtype=int)   # bit 1: a boundary or see-through crease edge (always a
+                                      # candidate); bit 2: a crease of a one-sided opaque shape
 
 
-@wp.func
+@wp.func(inline=True)
 def edge_endpoints(geo: Geometry, edges: Edges, e: int):
     return geo.vertices[edges.v0[e]], geo.vertices[edges.v1[e]]
 
 
-@wp.func
+@wp.func(inline=True)
 def edge_candidate(geo: Geometry, edges: Edges, e: int, y: wp.vec3) -> int:
     """1 if radiance seen from y can jump across edge e (boundary, silhouette or crease)."""
     a = geo.vertices[edges.v0[e]]
@@ -110,7 +129,7 @@ class ArcMixture:
     alpha: float
 
 
-@wp.func
+@wp.func(inline=True)
 def edge_weight(geo: Geometry, edges: Edges, e: int, view: EdgeView) -> float:
     """Selection weight of edge e from view.y: the angle it subtends, 0 if it cannot
     contribute (static while nothing else moves, not a candidate, below a one-sided
@@ -199,61 +218,157 @@ def arc_in_cones(geo: Geometry, edges: Edges, e: int, y: wp.vec3, cones: Cones, 
 
 
 @wp.func
-def arc_mixture(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, light_frac: float) -> ArcMixture:
-    """The mixture's totals over all edges seen from view.y; α = light_frac where some arc
-    meets a cone (light_frac > 0), else 0. total = 0: no edge counts."""
-    total = float(0.0)
-    total_light = float(0.0)
-    for e in range(edges.count):
-        w = edge_weight(geo, edges, e, view)
-        total = total + w
-        if light_frac > 0.0 and w > 0.0:
-            tl, hits, pick = arc_in_cones(geo, edges, e, view.y, cones, 0.0, 1.0e30, 0.0, -1.0)
-            total_light = total_light + tl
-    mix = ArcMixture()
-    mix.total = total
-    mix.total_light = total_light
-    mix.alpha = wp.where(total_light > 0.0, light_frac, 0.0)
-    return mix
+def cos_sum(sin_a: float, sin_b: float) -> float:
+    """cos(a + b) for a, b in [0, π/2] given by their sines."""
+    return wp.sqrt(wp.max(1.0 - sin_a * sin_a, 0.0)) * wp.sqrt(wp.max(1.0 - sin_b * sin_b, 0.0)) - sin_a * sin_b
 
 
 @wp.func
-def choose_edge(geo: Geometry, edges: Edges, view: EdgeView, total: float, u: float) -> int:
-    """The edge whose cumulative weight first exceeds u·total (-1 if none)."""
-    target = u * total
-    acc = float(0.0)
+def box_meets_cones(lo: wp.vec3, hi: wp.vec3, y: wp.vec3, cones: Cones) -> int:
+    """1 if the box's bounding sphere (c, r) can meet a cone from y around an emitter's
+    sphere (center, radius): the angle between their axes <= asin(r/|c - y|) +
+    asin(radius/dist), compared as cosines (cos_sum)."""
+    c = 0.5 * (lo + hi)
+    r = 0.5001 * wp.length(hi - lo)
+    w = c - y
+    lw = wp.length(w)
+    meets = int(0)
+    for L in range(cones.center.shape[0]):
+        radius = cones.radius[L]
+        v = cones.center[L] - y
+        dist = wp.length(v)
+        if radius > 0.0:
+            if lw <= r or dist <= radius:
+                meets = 1
+            elif wp.dot(w, v) >= lw * dist * cos_sum(r / lw, radius / dist):
+                meets = 1
+    return meets
+
+
+@wp.func(inline=True)
+def node_sees_no_jump(edges: Edges, n: int, y: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> int:
+    """1 if no edge of node n can be a candidate from y (edge_candidate): all its faces face
+    y (no silhouette; a crease would count), or all face away. With (c, r) the box's
+    bounding sphere and (â, θn) the normals' cone, the angle between a normal and y - p,
+    p in the box, is within s = θn + asin(r / |y - c|) of the angle γ between â and y - c:
+    all away if γ > π/2 + s, i.e. cos γ < -sin s; all toward if cos γ > sin s."""
+    flags = edges.node_flags[n]
+    if (flags & 1) != 0:
+        return 0
+    c = 0.5 * (lo + hi)
+    r = 0.5 * wp.length(hi - lo)
+    v = y - c
+    dist = wp.length(v)
+    if dist <= r * 1.001 + 1.0e-9:
+        return 0
+    sin_t = edges.node_sin_cone[n]
+    cos_t = wp.sqrt(wp.max(1.0 - sin_t * sin_t, 0.0))
+    sin_b = r / dist
+    cos_b = wp.sqrt(1.0 - sin_b * sin_b)
+    if cos_t * cos_b - sin_t * sin_b <= 0.0:       # s >= π/2: no conclusion
+        return 0
+    sin_s = sin_t * cos_b + cos_t * sin_b
+    cos_g = wp.dot(edges.node_axis[n], v) / dist
+    if cos_g < -sin_s:
+        return 1                                   # all faces away from y
+    if cos_g > sin_s and (flags & 2) == 0:
+        return 1                                   # all faces toward y, no crease
+    return 0
+
+
+@wp.func(inline=True)
+def node_counts(edges: Edges, view: EdgeView, cones: Cones, light: int, n: int) -> wp.vec2i:
+    """Conservative tests of node n from view.y: (0 if no edge of it can have a nonzero
+    edge_weight, 0 if n is a leaf none of whose edges can meet an emitter's cone, or an
+    inner node, or light = 0; else 1). 0 where it has
+    no moving edge and static ones do not count, where its box lies below a one-sided
+    surface, or where no edge of it can be a candidate (node_sees_no_jump)."""
+    lo = edges.node_lo[n]
+    hi = edges.node_hi[n]
+    if view.include_static == 0 and edges.node_moves[n] == 0:
+        return wp.vec2i(0, 0)
+    if view.use_hemi == 1:
+        # max over the box of (x - y)·n̂ = (centre - y)·n̂ + Σ_i |n̂_i| half_i
+        nh = view.hemi_n
+        half = 0.5 * (hi - lo)
+        top = wp.dot(0.5 * (lo + hi) - view.y, nh) + wp.abs(nh[0]) * half[0] + wp.abs(nh[1]) * half[1] \
+            + wp.abs(nh[2]) * half[2]
+        if top <= 0.0:
+            return wp.vec2i(0, 0)
+    if node_sees_no_jump(edges, n, view.y, lo, hi) == 1:
+        return wp.vec2i(0, 0)
+    lit = int(0)
+    if light == 1 and edges.node_child[n] < 0:     # only a leaf's is used
+        lit = box_meets_cones(lo, hi, view.y, cones)
+    return wp.vec2i(1, lit)
+
+
+@wp.func(inline=True)
+def leaf_walk(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, lit: int, n: int,
+              acc: wp.vec2, part: int, target: float, u2: float, last: int):
+    """Adds the weights of leaf n's edges to acc = (Σ arc lengths, Σ their parts inside the
+    cones, the second only where lit = 1), in order, until acc[part] first exceeds target.
+    Returns (acc, the edge where it did or -1, φ_pick there for part 1, the last edge of
+    nonzero weight so far)."""
     chosen = int(-1)
-    last = int(-1)
-    for e in range(edges.count):
-        if chosen < 0:
+    phi = float(0.0)
+    for i in range(edges.node_begin[n], edges.node_end[n]):
+        if chosen < 0:                 # (nested: Warp evaluates both sides of an `and`)
+            e = edges.order[i]
             w = edge_weight(geo, edges, e, view)
             if w > 0.0:
                 last = e
-                acc = acc + w
-                if acc > target:
+                acc = acc + wp.vec2(w, 0.0)
+                if part == 0 and acc[0] > target:
                     chosen = e
-    if chosen < 0:
-        chosen = last
-    return chosen
+                if lit == 1:
+                    tl, hits, pick = arc_in_cones(geo, edges, e, view.y, cones, acc[1], target, u2, -1.0)
+                    acc = wp.vec2(acc[0], tl)
+                    if part == 1 and pick >= 0.0:
+                        chosen = e
+                        phi = pick
+    return acc, chosen, phi, last
 
 
 @wp.func
-def choose_light_arc(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, total: float,
-                     u: float, u2: float):
-    """An (edge, φ) with density 1/total over the arcs' parts inside the emitters' cones
-    (edge -1 if none)."""
-    target = u * total
-    acc = float(0.0)
+def walk_edges(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, light: int, part: int,
+               target: float, u2: float):
+    """Runs leaf_walk over the leaves the tree does not prune from view.y (node_counts), in
+    pre-order: the sums over all edges as the O(E) loop had them, but nodes that cannot
+    contribute are skipped whole. Returns (acc, the edge where acc[part] first exceeds
+    target (part 0: the last edge of nonzero weight if rounding kept it below; -1 if
+    none), φ_pick for part 1)."""
+    acc = wp.vec2(0.0)
     chosen = int(-1)
     phi = float(0.0)
-    for e in range(edges.count):
-        if chosen < 0:                 # (nested: Warp evaluates both sides of an `and`)
-            if edge_weight(geo, edges, e, view) > 0.0:
-                acc, hits, pick = arc_in_cones(geo, edges, e, view.y, cones, acc, target, u2, -1.0)
-                if pick >= 0.0:
-                    chosen = e
-                    phi = pick
-    return chosen, phi
+    last = int(-1)
+    n = int(0)
+    while n >= 0:                      # dynamic, never differentiated
+        k = node_counts(edges, view, cones, light, n)
+        child = edges.node_child[n]
+        nxt = edges.node_skip[n]
+        if k[0] == 1:
+            if child >= 0:
+                nxt = child
+            else:
+                acc, chosen, phi, last = leaf_walk(geo, edges, view, cones, k[1], n, acc, part, target, u2, last)
+        n = wp.where(chosen >= 0, -1, nxt)
+    if part == 0 and chosen < 0:
+        chosen = last
+    return acc, chosen, phi
+
+
+@wp.func
+def arc_mixture(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, light_frac: float) -> ArcMixture:
+    """The mixture's totals over all edges seen from view.y; α = light_frac where some arc
+    meets a cone (light_frac > 0), else 0. total = 0: no edge counts."""
+    light = wp.where(light_frac > 0.0, 1, 0)
+    acc, e, phi = walk_edges(geo, edges, view, cones, light, 0, 1.0e30, 0.0)
+    mix = ArcMixture()
+    mix.total = acc[0]
+    mix.total_light = acc[1]
+    mix.alpha = wp.where(acc[1] > 0.0, light_frac, 0.0)
+    return mix
 
 
 @wp.func
@@ -262,15 +377,12 @@ def sample_arc(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, mix: A
     """An edge point seen from view.y drawn from the mixture `mix` with the uniforms u:
     u[0] picks the component, u[1] the edge, u[2] φ along the arc. Returns (edge or -1, φ,
     p(φ) in the arc-length measure)."""
-    e = int(-1)
-    phi = float(0.0)
-    if u[0] < mix.alpha:
-        e, phi = choose_light_arc(geo, edges, view, cones, mix.total_light, u[1], u[2])
-    else:
-        e = choose_edge(geo, edges, view, mix.total, u[1])
+    part = wp.where(u[0] < mix.alpha, 1, 0)
+    acc, e, phi = walk_edges(geo, edges, view, cones, part, part,
+                             u[1] * wp.where(part == 1, mix.total_light, mix.total), u[2])
     if e < 0:
         return e, phi, 0.0
-    if u[0] >= mix.alpha:
+    if part == 0:
         a, b = edge_endpoints(geo, edges, e)
         phi = u[2] * subtended_angle(a, b, view.y)
     pdf = (1.0 - mix.alpha) / mix.total

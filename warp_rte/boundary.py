@@ -21,7 +21,7 @@ import numpy as np
 import warp as wp
 
 from . import kernel_cache
-from .edge_table import build_edge_arrays, vertex_range
+from .edge_table import build_edge_arrays, build_edge_tree, vertex_range
 from .kernels import boundary as K
 from .kernels.edges import Cones, Edges
 from .launch import row_chunks, run_tasks
@@ -45,7 +45,11 @@ CAMERA_CHUNK = 8192       # camera edge samples per launch
 SCRATCH_VERTICES = 32     # path vertices a thread keeps in reverse mode at first (doubled as needed)
 LIGHT_FRAC = 0.8          # share of vertex edge samples guided toward the area emitters
 
-def make_edges(arrays: dict[str, np.ndarray], vertex_moves: np.ndarray, device: str) -> Edges:
+def make_edges(arrays: dict[str, np.ndarray], vertex_moves: np.ndarray, V: np.ndarray, faces: np.ndarray,
+               device: str) -> Edges:
+    """The kernels' Edges: the table `arrays`, which edges move (vertex_moves (V,)), and the
+    edge tree built from the world vertex positions V (V, 3) and triangles faces (F, 3)
+    at the current pose."""
     E = Edges()
     n = len(arrays["v0"])
     E.count = n
@@ -54,6 +58,12 @@ def make_edges(arrays: dict[str, np.ndarray], vertex_moves: np.ndarray, device: 
         setattr(E, k, wp.array(pad(arrays[k]), dtype=int, device=device))
     mv = (vertex_moves[arrays["v0"]] | vertex_moves[arrays["v1"]]).astype(np.int32) if n else np.zeros(1, np.int32)
     E.moves = wp.array(pad(mv), dtype=int, device=device)
+    tree = build_edge_tree(arrays, V, faces, mv[:n].astype(bool))
+    for k in ("order", "node_begin", "node_end", "node_child", "node_skip", "node_moves", "node_flags"):
+        setattr(E, k, wp.array(pad(tree[k]), dtype=int, device=device))
+    for k in ("node_lo", "node_hi", "node_axis"):
+        setattr(E, k, wp.array(tree[k].astype(np.float32), dtype=wp.vec3, device=device))
+    E.node_sin_cone = wp.array(tree["node_sin_cone"].astype(np.float32), dtype=float, device=device)
     return E
 
 
@@ -215,7 +225,8 @@ class BoundaryTerms:
         self.W, self.H = int(ds.sensor.width), int(ds.sensor.height)
         self.vertex_moves, self.cam_moves, self.emit_moves = moving_sets(self.scene, ds, params)
         self.arrays = ds.edge_arrays
-        self.edges = make_edges(self.arrays, self.vertex_moves, self.device)
+        self.edges = make_edges(self.arrays, self.vertex_moves,
+                                ds.geometry.vertices.numpy().astype(np.float64), ds.faces_np, self.device)
         self.vmoves_wp = wp.array(self.vertex_moves, dtype=int, device=self.device)
         n_e = len(self.arrays["v0"])
         self.edge_moves = (self.vertex_moves[self.arrays["v0"]] | self.vertex_moves[self.arrays["v1"]]) \

@@ -1,6 +1,8 @@
 """The edge table of a scene's meshes (kernels/edges.py's `Edges`, as numpy arrays): the
 mesh edges whose projections can be visibility discontinuities, for the boundary terms.
-`DeviceScene.edge_arrays` builds it once per DeviceScene.
+`DeviceScene.edge_arrays` builds it once per DeviceScene; `build_edge_tree` builds the
+tree the kernels descend to pick an edge from a path vertex (docs/edge_tree.md), once per
+`BoundaryTerms`, at the current pose.
 """
 from __future__ import annotations
 
@@ -12,6 +14,9 @@ if TYPE_CHECKING:
     from .upload import DeviceScene
 
 _OPAQUE_ONE_SIDED = ("diffuse", "conductor", "roughconductor")
+
+LEAF_EDGES = 4       # edges per leaf of the edge tree: weighed exactly in the kernels
+BRUTE_EDGES = 64     # up to this many edges the tree is one leaf: the exact O(E) choice
 
 
 def vertex_range(ds: DeviceScene, shape_id: str) -> tuple[int, int]:
@@ -85,3 +90,96 @@ def build_edge_arrays(ds: DeviceScene) -> dict[str, np.ndarray]:
                 out["hidden_back"].append(hidden)
                 out["shape"].append(s)
     return {k: np.asarray(v, np.int32).reshape(-1) for k, v in out.items()}
+
+
+def build_edge_tree(arrays: dict[str, np.ndarray], V: np.ndarray, faces: np.ndarray,
+                    moving: np.ndarray) -> dict[str, np.ndarray]:
+    """A binary tree over the edge table `arrays`, for kernels/edges.py's `walk_edges`, from
+    the world vertex positions V (V, 3) at the current pose, the triangles faces (F, 3)
+    and moving (E,) bool.
+
+    Shapes are split apart first, then at the median of the edge midpoints along the
+    widest axis of their spread, down to LEAF_EDGES edges a leaf; a single leaf, the
+    edges in table order, when E <= BRUTE_EDGES (read at each call, so that a test can
+    make every table one leaf: the plain O(E) loop). Children are stored next to each other
+    (child, child + 1), so a node needs one index. The kernels read the endpoints live;
+    the nodes' boxes and normal cones hold at this pose (slightly widened) and prune
+    nodes that cannot contribute, so the tree must be rebuilt when the vertices move
+    (once per BoundaryTerms).
+
+    Returns order (E,) and per node (N,): begin, end (order[begin:end] are its edges),
+    child (-1: a leaf), skip (the next node in pre-order after its subtree), lo, hi (N, 3)
+    its box, moves (how many of its edges move), axis (N, 3), sin_cone: the cone of its
+    faces' normals, flags (kernels/edges.py, Edges).
+    """
+    a, b = V[arrays["v0"]], V[arrays["v1"]]
+    E = len(a)
+    mid = 0.5 * (a + b)
+    order = np.arange(E)
+    ranges = [(0, E)]
+    child = [-1]
+    i = 0
+    while i < len(ranges):
+        b0, b1 = ranges[i]
+        if b1 - b0 > LEAF_EDGES and E > BRUTE_EDGES:
+            idx = order[b0:b1]
+            shapes = arrays["shape"][idx]
+            if shapes.min() < shapes.max():
+                # shapes apart first: a big floor's edges would widen every box they share
+                idx = idx[np.argsort(shapes, kind="stable")]
+                cuts = np.nonzero(np.diff(arrays["shape"][idx]))[0] + 1
+                m = b0 + int(cuts[np.argmin(np.abs(cuts - len(idx) / 2))])
+            else:
+                axis = int(np.argmax(np.ptp(mid[idx], axis=0)))
+                idx = idx[np.argsort(mid[idx, axis], kind="stable")]
+                m = (b0 + b1) // 2
+            order[b0:b1] = idx
+            child[i] = len(ranges)
+            ranges += [(b0, m), (m, b1)]
+            child += [-1, -1]
+        i += 1
+    child = np.asarray(child, np.int32)
+    skip = np.full(len(child), -1, np.int32)          # pre-order successor of each subtree
+    for n in range(len(child)):                         # parents come before their children
+        if child[n] >= 0:
+            skip[child[n]] = child[n] + 1
+            skip[child[n] + 1] = skip[n]
+    out = {"order": order.astype(np.int32), "node_child": child, "node_skip": skip}
+    r = np.asarray(ranges, np.int64).reshape(-1, 2)
+    out["node_begin"], out["node_end"] = r[:, 0].astype(np.int32), r[:, 1].astype(np.int32)
+    out.update(_node_bounds(arrays, V, faces, moving, order, r))
+    return out
+
+
+def _node_bounds(arrays, V, faces, moving, order, ranges) -> dict[str, np.ndarray]:
+    """Per node: box, moving edges, normal cone and flags (build_edge_tree)."""
+    a, b = V[arrays["v0"]], V[arrays["v1"]]
+    tri = V[np.asarray(faces, np.int64).reshape(-1, 3)]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    fn = fn / np.maximum(np.linalg.norm(fn, axis=1), 1e-300)[:, None]
+    f1 = arrays["f1"]
+    n0, n1 = fn[arrays["f0"]], np.where((f1 >= 0)[:, None], fn[np.maximum(f1, 0)], fn[arrays["f0"]])
+    crease = arrays["crease"] == 1
+    flags = ((f1 < 0) | (crease & (arrays["hidden_back"] == 0))).astype(np.int32) \
+        | 2 * (crease & (arrays["hidden_back"] == 1)).astype(np.int32)
+    pad = 1e-5 * max(float(np.max(np.abs(V))) if len(V) else 1.0, 1e-30)
+    N = len(ranges)
+    res = {"node_lo": np.zeros((N, 3)), "node_hi": np.zeros((N, 3)), "node_moves": np.zeros(N, np.int32),
+           "node_axis": np.zeros((N, 3)), "node_sin_cone": np.ones(N),
+           "node_flags": np.zeros(N, np.int32)}
+    for n, (b0, b1) in enumerate(ranges):
+        idx = order[b0:b1]
+        if len(idx) == 0:
+            continue
+        res["node_lo"][n] = np.minimum(a[idx], b[idx]).min(axis=0) - pad
+        res["node_hi"][n] = np.maximum(a[idx], b[idx]).max(axis=0) + pad
+        res["node_moves"][n] = int(moving[idx].sum())
+        res["node_flags"][n] = np.bitwise_or.reduce(flags[idx])
+        nrm = np.concatenate([n0[idx], n1[idx]])
+        s = nrm.sum(axis=0)
+        if np.linalg.norm(s) > 1e-9 * len(nrm):
+            axis = s / np.linalg.norm(s)
+            res["node_axis"][n] = axis
+            half_angle = float(np.arccos(np.clip(nrm @ axis, -1.0, 1.0)).max()) + 1e-3
+            res["node_sin_cone"][n] = np.sin(half_angle) if half_angle < 0.5 * np.pi else 1.0
+    return res

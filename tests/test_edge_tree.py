@@ -1,0 +1,167 @@
+"""The edge tree (warp_rte.edge_table.build_edge_tree, kernels/edges.py walk_edges): the
+edge choice at path vertices must keep the O(E) loop's distribution.
+
+- From many points, the tree's totals equal the brute-force sums of edge_weight over all
+  edges (and of the arcs' parts inside the emitters' cones): a node pruned wrongly would
+  drop an edge's weight, and that edge would never be drawn.
+- From a fixed point, draws follow p(e) = w_e / Σ w: the returned density is 1/Σ w, the
+  probabilities sum to 1 over the edges of nonzero weight, and the counts pass a χ² test.
+- On S3 with a meshed sphere of thousands of edges, the boundary derivative image agrees
+  with the one of the plain O(E) loop (every table one leaf), z from per-seed standard
+  errors.
+"""
+import numpy as np
+import pytest
+import warp as wp
+
+import warp_rte as wr
+import warp_rte.edge_table as ET
+from warp_rte.boundary import BoundaryTerms, velocities
+from warp_rte.kernels import edges as KE
+from warp_rte.kernels.geometry import Geometry
+from warp_rte.upload import DeviceScene
+
+from chi2 import chi2_p_value
+from conftest import tile_sums
+from test_boundary import s3_dict
+
+SPHERE = {"type": "sphere", "center": [0, 0, 0.5], "radius": 0.3,
+          "bsdf": {"type": "diffuse", "reflectance": 0.5}}
+NAME = "occluder.translate"
+
+
+@wp.func
+def make_view(y: wp.vec3) -> KE.EdgeView:
+    """A point on the floor of S3 (one-sided diffuse, normal +z) while only the occluder moves."""
+    view = KE.EdgeView()
+    view.y = y
+    view.face = -1
+    view.include_static = 0
+    view.use_hemi = 1
+    view.hemi_n = wp.vec3(0.0, 0.0, 1.0)
+    return view
+
+
+@wp.kernel(enable_backward=False)
+def totals_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, ys: wp.array(dtype=wp.vec3),
+                  out: wp.array(dtype=wp.vec2)):
+    i = wp.tid()
+    mix = KE.arc_mixture(geo, edges, make_view(ys[i]), cones, 0.8)
+    out[i] = wp.vec2(mix.total, mix.total_light)
+
+
+@wp.kernel(enable_backward=False)
+def weights_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, y: wp.vec3, out: wp.array(dtype=wp.vec2)):
+    e = wp.tid()
+    view = make_view(y)
+    w = KE.edge_weight(geo, edges, e, view)
+    tl = float(0.0)
+    if w > 0.0:
+        tl, hits, pick = KE.arc_in_cones(geo, edges, e, y, cones, 0.0, 1.0e30, 0.0, -1.0)
+    out[e] = wp.vec2(w, tl)
+
+
+@wp.kernel(enable_backward=False)
+def draw_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, y: wp.vec3, seed: int,
+                chosen: wp.array(dtype=int), pdf: wp.array(dtype=float)):
+    i = wp.tid()
+    view = make_view(y)
+    mix = KE.arc_mixture(geo, edges, view, cones, 0.0)
+    rng = wp.rand_init(seed, i)
+    e, phi, p = KE.sample_arc(geo, edges, view, cones, mix, wp.vec3(wp.randf(rng), wp.randf(rng), wp.randf(rng)))
+    chosen[i] = e
+    pdf[i] = p
+
+
+@pytest.fixture(scope="module")
+def sphere_terms():
+    scene = wr.load_dict(s3_dict(SPHERE, res=16))
+    ds = DeviceScene(scene, grad_params={NAME})
+    terms = BoundaryTerms(ds, [NAME], 0, 1, 1, 1)
+    cones = terms._emitter_spheres(ds.geometry.vertices.numpy().astype(np.float64))
+    return ds, terms, cones
+
+
+def brute_weights(ds, terms, cones, y):
+    out = wp.zeros(terms.edges.count, dtype=wp.vec2)
+    wp.launch(weights_kernel, dim=terms.edges.count, inputs=[ds.geometry, terms.edges, cones, wp.vec3(*y), out])
+    return out.numpy().astype(np.float64)
+
+
+def test_tree_is_a_tree_over_all_edges(sphere_terms):
+    ds, terms, cones = sphere_terms
+    E = terms.edges
+    order, child = E.order.numpy(), E.node_child.numpy()
+    assert E.count > 2000 and len(child) > 1                      # a real tree, not one leaf
+    assert np.array_equal(np.sort(order), np.arange(E.count))
+    leaves = child < 0
+    b, e = E.node_begin.numpy(), E.node_end.numpy()
+    assert (e[leaves] - b[leaves]).max() <= ET.LEAF_EDGES
+    assert (e[leaves] - b[leaves]).sum() == E.count
+
+
+def test_tree_totals_equal_brute_force_sums(sphere_terms):
+    """No node that holds an edge of nonzero weight is pruned, from 400 floor points and
+    the points around the sphere."""
+    ds, terms, cones = sphere_terms
+    rs = np.random.default_rng(3)
+    ys = np.c_[rs.uniform(-2.5, 2.5, (400, 2)), np.zeros(400)]
+    ys[:40, :2] = 0.35 * np.c_[np.cos(np.arange(40)), np.sin(np.arange(40))]   # under the sphere's rim
+    out = wp.zeros(len(ys), dtype=wp.vec2)
+    wp.launch(totals_kernel, dim=len(ys), inputs=[ds.geometry, terms.edges, cones,
+                                                  wp.array(ys.astype(np.float32), dtype=wp.vec3), out])
+    tree = out.numpy().astype(np.float64)
+    brute = np.array([brute_weights(ds, terms, cones, y).sum(axis=0) for y in ys])
+    assert (brute[:, 0] > 0).all() and (brute[:, 1] > 0).sum() > 50
+    np.testing.assert_allclose(tree, brute, rtol=2e-5, atol=1e-9)
+
+
+def test_draws_follow_edge_weights(sphere_terms):
+    """p(e) = w_e / Σ w from a fixed point: density, normalisation, χ² of 400k draws."""
+    ds, terms, cones = sphere_terms
+    y = (0.6, 0.2, 0.0)
+    w = brute_weights(ds, terms, cones, y)[:, 0]
+    n = 100_000
+    chosen, pdf = wp.zeros(n, dtype=int), wp.zeros(n, dtype=float)
+    wp.launch(draw_kernel, dim=n, inputs=[ds.geometry, terms.edges, cones, wp.vec3(*y), 11, chosen, pdf])
+    chosen, pdf = chosen.numpy(), pdf.numpy().astype(np.float64)
+    assert (chosen >= 0).all() and (w[chosen] > 0).all()
+    # density per arc length 1/Σw: the probability of e is pdf · Θ_e = w_e / Σw
+    np.testing.assert_allclose(pdf, 1.0 / w.sum(), rtol=2e-5)
+    p = np.zeros_like(w)
+    p[chosen] = pdf * w[chosen]
+    assert abs(p.sum() - 1.0) < 1e-4                      # every edge of nonzero weight drawn
+    assert (w > 0).sum() == (p > 0).sum() > 50
+    chi2, dof, p_value = chi2_p_value(np.bincount(chosen, minlength=len(w))[w > 0], n * w[w > 0] / w.sum())
+    print(f"{(w > 0).sum()} edges of nonzero weight, χ² {chi2:.1f} over {dof} dof, p {p_value:.3f}")
+    assert p_value > 1e-3
+
+
+def derivative_sums(scene, seeds, spp):
+    """(per seed) image sums and 4x4-pixel tile sums of the term-(B) derivative image."""
+    ds = DeviceScene(scene, grad_params={NAME})
+    vel = velocities(ds, NAME, [1.0, 0.0, 0.0])
+    imgs = np.array([BoundaryTerms(ds, [NAME], s, spp, spp, 2, terms=("vertex",)).derivative_image_from(vel)[..., 0]
+                     for s in seeds], np.float64)
+    return np.array([tile_sums(x, 4) for x in imgs])
+
+
+def z_scores(a, b):
+    """z of the difference of the means of two stacks of independent estimates (seeds first)."""
+    se = np.sqrt(a.var(0, ddof=1) / len(a) + b.var(0, ddof=1) / len(b))
+    return (a.mean(0) - b.mean(0)) / np.maximum(se, 1e-30)
+
+
+def test_vertex_edge_derivative_matches_brute_force_loop(monkeypatch):
+    """∂I/∂x of a meshed sphere (4040 edges) over a floor, term (B) at path vertices: the
+    tree against the O(E) loop (BRUTE_EDGES above E), 12 seeds each, different seeds."""
+    scene = wr.load_dict(s3_dict(SPHERE, res=16))
+    tree = derivative_sums(scene, range(100, 112), 8)
+    monkeypatch.setattr(ET, "BRUTE_EDGES", 10**9)
+    brute = derivative_sums(scene, range(200, 212), 8)
+    z_sum = z_scores(tree.sum(axis=(1, 2)), brute.sum(axis=(1, 2)))
+    z_tile = z_scores(tree, brute)
+    print(f"z(sum) {z_sum:.2f}, max |z(tile)| {np.abs(z_tile).max():.2f} of {z_tile.size}; std of the sum: "
+          f"tree {tree.sum(axis=(1, 2)).std(ddof=1):.3f}, loop {brute.sum(axis=(1, 2)).std(ddof=1):.3f}")
+    assert abs(z_sum) < 4.0
+    assert np.abs(z_tile).max() < 4.0
