@@ -1,6 +1,7 @@
 """Before/after of the edge tree (docs/edge_tree.md): term (B)'s edge choice at path vertices.
 
     python benchmarks/edge_tree.py [--base 27601bd] [--dtrt DIR] [--res 32] [--spp 4] [--repeat 3]
+                                   [--scenes "S3 cube" "S3 sphere" glass_1]
 
 Per scene, in fresh processes that alternate between the old commit (`--base`, installed
 by common.baseline_package) and this checkout, best of `--repeat` seconds of
@@ -78,13 +79,14 @@ def main(argv=None) -> None:
     p.add_argument("--res", type=int, default=32)
     p.add_argument("--spp", type=int, default=4)
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--scenes", nargs="*", default=["S3 cube", "S3 sphere", "glass_1"])
     a = p.parse_args(argv)
     dtrt = None
     if a.dtrt is not None:
         dtrt = str(a.dtrt / "examples" if (a.dtrt / "examples").is_dir() else a.dtrt)
     old_pkg = baseline_package(a.base)
     rows = []
-    for which in ["S3 cube", "S3 sphere"] + (["glass_1"] if dtrt else []):
+    for which in [w for w in a.scenes if w != "glass_1" or dtrt]:
         runs = {}
         for label, pkg in (("old", old_pkg), ("new", None)):
             print(f"{which}: {label}", file=sys.stderr, flush=True)

@@ -17,17 +17,17 @@ both faces away from y, unless the shape is opaque and one-sided: then it is hid
 
 The edge choice at a path vertex y (kernels/boundary.py, term (B)): candidates are weighted
 by the angle their arc subtends on the unit sphere around y (`edge_weight`). A point is
-drawn from a mixture (`ArcMixture`): in proportion to that angle, or, with probability α,
+drawn from a mixture (`ArcMixture`): uniformly over all arcs, or, with probability α,
 uniformly over the parts of the arcs inside the cones of the area emitters' bounding
 spheres seen from y (`Cones`, `cone_interval`), where visibility jumps carry the most
-radiance. The edge is found by descending a tree over the edges (docs/edge_tree.md):
-each branch is taken in proportion to a cheap estimate of its children's weight from y
-(`node_importance`: summed length over distance, zero below a one-sided surface or, for
-the α part, outside the cones), and in a leaf (a few edges, or the whole table below
-warp_rte.edge_table.BRUTE_EDGES edges) the exact weights decide. So a sample costs
-O(log E) instead of O(E), and the density is still exact in the arc-length measure
-(`sample_arc`): the product of the branch probabilities times the share in the leaf.
-`arc_point` turns (edge, φ) into the direction, the edge point and the plane normal N̂.
+radiance. Its density is exact in the arc-length measure (`sample_arc`), and `arc_point`
+turns (edge, φ) into the direction, the edge point and the plane normal N̂.
+
+The sums over all edges that this needs, and the draw, come from a walk of a tree over the
+edges (`walk_edges`, docs/edge_tree.md) that skips every subtree none of whose edges can
+have a nonzero weight from y (`node_counts`: nothing moves, below a one-sided surface, no
+possible silhouette by the normal cone). The tests are conservative, so sums and choices
+are those of a loop over all edges, at a cost that grows with the silhouette, not with E.
 """
 import warp as wp
 
