@@ -18,7 +18,7 @@ import warp_rte as wr
 import warp_rte.edge_table as ET
 from warp_rte.boundary import BoundaryTerms, velocities
 from warp_rte.kernels import edges as KE
-from warp_rte.kernels.geometry import Geometry
+from warp_rte.kernels.geometry import Geometry, face_normal
 from warp_rte.upload import DeviceScene
 
 from chi2 import chi2_p_value
@@ -44,16 +44,27 @@ def make_view(y: wp.vec3) -> KE.EdgeView:
 
 @wp.kernel(enable_backward=False)
 def totals_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, ys: wp.array(dtype=wp.vec3),
-                  out: wp.array(dtype=wp.vec2)):
+                  faces: wp.array(dtype=int), out: wp.array(dtype=wp.vec2)):
+    """The mixture's totals from ys[i]: on the floor where faces[i] < 0, else at that face
+    of the sphere (its own edges excluded, edges above its plane only)."""
     i = wp.tid()
-    mix = KE.arc_mixture(geo, edges, make_view(ys[i]), cones, 0.8)
+    view = make_view(ys[i])
+    f = faces[i]
+    if f >= 0:
+        view.face = f
+        view.hemi_n = face_normal(geo, f)
+    mix = KE.arc_mixture(geo, edges, view, cones, 0.8)
     out[i] = wp.vec2(mix.total, mix.total_light)
 
 
 @wp.kernel(enable_backward=False)
-def weights_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, y: wp.vec3, out: wp.array(dtype=wp.vec2)):
+def weights_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, y: wp.vec3, face: int,
+                   out: wp.array(dtype=wp.vec2)):
     e = wp.tid()
     view = make_view(y)
+    if face >= 0:
+        view.face = face
+        view.hemi_n = face_normal(geo, face)
     w = KE.edge_weight(geo, edges, e, view)
     tl = float(0.0)
     if w > 0.0:
@@ -82,9 +93,11 @@ def sphere_terms():
     return ds, terms, cones
 
 
-def brute_weights(ds, terms, cones, y):
+def brute_weights(ds, terms, cones, y, face=-1):
+    """(E, 2): edge_weight of every edge from y, and the length of its arc inside the cones."""
     out = wp.zeros(terms.edges.count, dtype=wp.vec2)
-    wp.launch(weights_kernel, dim=terms.edges.count, inputs=[ds.geometry, terms.edges, cones, wp.vec3(*y), out])
+    wp.launch(weights_kernel, dim=terms.edges.count,
+              inputs=[ds.geometry, terms.edges, cones, wp.vec3(*y), int(face), out])
     return out.numpy().astype(np.float64)
 
 
@@ -101,18 +114,24 @@ def test_tree_is_a_tree_over_all_edges(sphere_terms):
 
 
 def test_tree_totals_equal_brute_force_sums(sphere_terms):
-    """No node that holds an edge of nonzero weight is pruned, from 400 floor points and
-    the points around the sphere."""
+    """No node that holds an edge of nonzero weight is pruned: from 400 floor points (40 of
+    them under the sphere's rim) and from the centroids of 300 of the sphere's own faces."""
     ds, terms, cones = sphere_terms
     rs = np.random.default_rng(3)
     ys = np.c_[rs.uniform(-2.5, 2.5, (400, 2)), np.zeros(400)]
-    ys[:40, :2] = 0.35 * np.c_[np.cos(np.arange(40)), np.sin(np.arange(40))]   # under the sphere's rim
+    ys[:40, :2] = 0.35 * np.c_[np.cos(np.arange(40)), np.sin(np.arange(40))]
+    sphere = ds.scene.shapes.index(next(s for s in ds.scene.shapes if s.id == "occluder"))
+    on = rs.choice(np.nonzero(ds.tri_shape_np == sphere)[0], 300, replace=False)
+    V = ds.geometry.vertices.numpy().astype(np.float64)
+    ys = np.concatenate([ys, V[ds.faces_np[on]].mean(axis=1)])
+    faces = np.concatenate([np.full(400, -1), on]).astype(np.int32)
     out = wp.zeros(len(ys), dtype=wp.vec2)
     wp.launch(totals_kernel, dim=len(ys), inputs=[ds.geometry, terms.edges, cones,
-                                                  wp.array(ys.astype(np.float32), dtype=wp.vec3), out])
+                                                  wp.array(ys.astype(np.float32), dtype=wp.vec3),
+                                                  wp.array(faces, dtype=int), out])
     tree = out.numpy().astype(np.float64)
-    brute = np.array([brute_weights(ds, terms, cones, y).sum(axis=0) for y in ys])
-    assert (brute[:, 0] > 0).all() and (brute[:, 1] > 0).sum() > 50
+    brute = np.array([brute_weights(ds, terms, cones, y, f).sum(axis=0) for y, f in zip(ys, faces)])
+    assert (brute[:400, 0] > 0).all() and (brute[:, 1] > 0).sum() > 50
     np.testing.assert_allclose(tree, brute, rtol=2e-5, atol=1e-9)
 
 
