@@ -18,7 +18,7 @@ P_k > 0, so the sum over the crossings is estimated without bias.
 """
 import warp as wp
 
-from .boundary import MODE_FORWARD, Linear, MovingVertex, Segment
+from .linear import MODE_FORWARD, Linear, MovingVertex, Segment
 from .emitters import Emitters
 from .geometry import Geometry
 from .media import WALK_REACHED, Media, albedo_at, sigma_t_at, walk

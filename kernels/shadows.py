@@ -36,16 +36,16 @@ Not covered: shadow lines seen through delta (smooth) vertices.
 """
 import warp as wp
 
-from .boundary import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex, edge_vertex, scatter_value
 from .bsdf import BSDFs, bsdf_eval
 from .camera import Camera, camera_ray
 from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC, BSDF_NULL, EMITTER_SPOT
-from .edges import subtended_angle
 from .emitters import Emitters, spot_falloff
 from .geometry import Geometry, face_normal, find_face, medium_after, ray_triangle, shading_normal
+from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
 from .media import STUCK_CROSSINGS, WALK_REACHED, Media, walk
 from .sampling import coordinate_system, to_local
 from .tangents import camera_ray_adjoint, camera_ray_tangent, finite3, hit_adjoint, hit_tangent, project
+from .vertex_edges import edge_vertex, scatter_value
 from .volpath import VERTEX_SURFACE, Options
 
 SHADOW_CAMERA_SEED = wp.constant(15485863)   # offsets of the seeds of the shadow samples' streams

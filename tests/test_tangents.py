@@ -1,6 +1,6 @@
 """The hand-written tangent/adjoint pairs of the boundary kernels, checked directly.
 
-kernels/tangents.py (and the jump's linear form in kernels/boundary.py) write each linear
+kernels/tangents.py (and the jump's linear form in kernels/vertex_edges.py) write each linear
 map J twice: as a tangent (J v) and as an adjoint (Jᵀ w). For random inputs (fixed seed,
 several trials) each pair must satisfy ⟨J v, w⟩ = ⟨v, Jᵀ w⟩ to float32 rounding, and each
 tangent must match central differences of its primal, taken in float64 on a numpy copy of
@@ -17,12 +17,12 @@ import pytest
 import warp as wp
 
 from warp_rte import placement
-from warp_rte.kernels.boundary import EdgeJump, LightHit, jump_adjoint, jump_tangent
 from warp_rte.kernels.camera import Camera, camera_ray
 from warp_rte.kernels.geometry import Geometry, ray_triangle
 from warp_rte.kernels.tangents import (camera_ray_adjoint, camera_ray_tangent, edge_point_adjoint,
                                        edge_point_flow, hit_adjoint, hit_tangent, light_flow,
                                        light_flow_adjoint, project, project_adjoint, project_tangent)
+from warp_rte.kernels.vertex_edges import EdgeJump, LightHit, jump_adjoint, jump_tangent
 
 TRIALS = 8
 DOT_RTOL = 2e-5      # ⟨J v, w⟩ against ⟨v, Jᵀ w⟩, relative to Σ|terms| (float32 rounding)
