@@ -30,7 +30,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
-from common import REPO, have_mitsuba, isolated, markdown_table, quiet_warp, threads_label
+from common import REPO, best_time, have_mitsuba, isolated, markdown_table, quiet_warp, threads_label
 
 sys.path.insert(0, str(REPO / "tests"))
 
@@ -45,15 +45,6 @@ def _scene(which: str):
     return wr.load_dict({"fog_shadow": T.fog_shadow, "fog_wall": T.fog_wall}[which]())
 
 
-def _best(fn, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
-
-
 def cost(which: str, param: str, spp: int, repeat: int, threads: int | None) -> dict:
     quiet_warp()
     import warp_rte as wr
@@ -65,13 +56,13 @@ def cost(which: str, param: str, spp: int, repeat: int, threads: int | None) -> 
     adj = np.ones((H, W, 3), np.float32)
     wr.render(scene, spp=1, threads=threads)
     wr.gradient(scene, adj, [param], spp=1, sppe=1, sppse=1, threads=threads)     # compile, load
-    t_render = _best(lambda: wr.render(scene, spp=spp, threads=threads), repeat)
-    t_false = _best(lambda: wr.gradient(scene, adj, [param], spp=spp, boundary=False, threads=threads), repeat)
-    t_true = _best(lambda: wr.gradient(scene, adj, [param], spp=spp, boundary=True, threads=threads), repeat)
+    t_render = best_time(lambda: wr.render(scene, spp=spp, threads=threads), repeat)
+    t_false = best_time(lambda: wr.gradient(scene, adj, [param], spp=spp, boundary=False, threads=threads), repeat)
+    t_true = best_time(lambda: wr.gradient(scene, adj, [param], spp=spp, boundary=True, threads=threads), repeat)
     ds = DeviceScene(scene, grad_params={param})
     from warp_rte.launch import default_threads
     terms = BoundaryTerms(ds, [param], 0, spp, spp, default_threads() if threads is None else threads)
-    t_b = _best(lambda: terms.adjoints(adj), repeat)
+    t_b = best_time(lambda: terms.adjoints(adj), repeat)
     return {"pixels": H * W, "render": t_render, "false": t_false, "true": t_true, "boundary": t_b}
 
 
@@ -98,7 +89,7 @@ def mitsuba_projective(spp: int, repeat: int) -> float:
         return g
 
     once()
-    return _best(once, repeat)
+    return best_time(once, repeat)
 
 
 def variance(sppe: int, sppse: int, seeds: int) -> dict:

@@ -13,6 +13,7 @@ import resource
 import subprocess
 import sys
 import tempfile
+import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -116,6 +117,16 @@ def have_mitsuba() -> bool:
 
 def threads_label(threads: int | None) -> str:
     return str(threads) if threads is not None else f"default ({os.cpu_count()} cores)"
+
+
+def best_time(fn, repeat: int) -> float:
+    """The least wall-clock seconds over `repeat` calls of fn()."""
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
 
 
 def markdown_table(header: list[str], rows: list[list[str]]) -> str:

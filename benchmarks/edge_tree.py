@@ -17,10 +17,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
-from common import REPO, baseline_package, commit_label, isolated, markdown_table, quiet_warp
+from common import REPO, best_time, baseline_package, commit_label, isolated, markdown_table, quiet_warp
 
 SPHERE = {"type": "sphere", "center": [0, 0, 0.5], "radius": 0.3, "bsdf": {"type": "diffuse", "reflectance": 0.5}}
 
@@ -37,15 +36,6 @@ def _scene(which: str, res: int, dtrt: str | None):
         return scene, "shape_0.translate", [1.0, 0.0, 0.0]
     occluder = SPHERE if which == "S3 sphere" else T.MITSUBA_CUBE
     return wr.load_dict(T.s3_dict(occluder, res)), "occluder.translate", [1.0, 0.0, 0.0]
-
-
-def _best(fn, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def cost(which: str, res: int, spp: int, repeat: int, dtrt: str | None) -> dict:
@@ -69,7 +59,7 @@ def cost(which: str, res: int, spp: int, repeat: int, dtrt: str | None) -> dict:
     derivative()
     wr.gradient(scene, adj, [name], spp=1, sppe=1, sppse=1)        # compile, load
     return {"edges": len(ds.edge_arrays["v0"]), "pixels": H * W,
-            "derivative": _best(derivative, repeat), "gradient": _best(gradient, repeat)}
+            "derivative": best_time(derivative, repeat), "gradient": best_time(gradient, repeat)}
 
 
 def main(argv=None) -> None:

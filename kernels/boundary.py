@@ -46,6 +46,7 @@ from .geometry import Geometry
 from .linear import (MODE_FORWARD, MODE_REVERSE, BoundaryOptions, Linear, MovingVertex, Segment,
                      beta_before_flight, camera_segment, moving_vertex)
 from .media import Media
+from .sampling import cdf_index
 from .shadow_volumes import shadow_segment
 from .shadows import SHADOW_VERTEX_SEED, Shadows, shadow_vertex
 from .tangents import camera_ray_adjoint, edge_point_adjoint, edge_point_flow, finite3, hit_adjoint, project_adjoint, project_tangent
@@ -245,20 +246,6 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
 
 
 @wp.func
-def pick_camera_edge(cdf: wp.array(dtype=float), u: float) -> int:
-    """The first index whose inclusive CDF value is >= u (binary search)."""
-    lo = int(0)
-    hi = cdf.shape[0] - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if cdf[mid] < u:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@wp.func
 def camera_edge_point(cam: Camera, a: wp.vec3, b: wp.vec3, q: wp.vec2):
     """The point p = a + t (b - a) of edge (a, b) on the camera ray through film point q:
     where that ray meets the plane (camera origin, a, b). Returns (t, 1), or (0, 0) if the
@@ -283,7 +270,7 @@ def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
     """
     i = bopt.sample_begin + wp.tid()
     rng = wp.rand_init(int(wp.rand_init(bopt.seed + CAMERA_EDGE_SEED, 0)), i)
-    e = pick_camera_edge(ce.cdf, wp.randf(rng))
+    e = cdf_index(ce.cdf, 0, ce.cdf.shape[0] - 1, wp.randf(rng))
     qa = ce.q0[e]
     qb = ce.q1[e]
     q = qa + wp.randf(rng) * (qb - qa)

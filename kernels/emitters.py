@@ -12,7 +12,7 @@ import warp as wp
 from .autodiff import detach_f
 from .constants import EMITTER_AREA, EMITTER_CONSTANT, EMITTER_SPOT, INV_FOUR_PI
 from .geometry import Geometry, face_area, face_point, shading_normal
-from .sampling import square_to_uniform_sphere, square_to_uniform_triangle
+from .sampling import cdf_index, square_to_uniform_sphere, square_to_uniform_triangle
 
 
 @wp.struct
@@ -51,15 +51,7 @@ def spot_falloff(em: Emitters, e: int, w_local: wp.vec3) -> float:
 @wp.func
 def sample_face(em: Emitters, e: int, u: float) -> int:
     """Face of area emitter e with probability proportional to its area (binary search)."""
-    lo = em.tri_begin[e]
-    hi = em.tri_end[e] - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if em.tri_cdf[mid] < u:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
+    return cdf_index(em.tri_cdf, em.tri_begin[e], em.tri_end[e] - 1, u)
 
 
 @wp.func

@@ -119,3 +119,16 @@ def to_local(frame: wp.mat33, v: wp.vec3) -> wp.vec3:
 def to_world(frame: wp.mat33, v: wp.vec3) -> wp.vec3:
     """v.x s + v.y t + v.z n."""
     return frame * v
+
+
+@wp.func
+def cdf_index(cdf: wp.array(dtype=float), lo: int, hi: int, u: float) -> int:
+    """The first index k in [lo, hi] with cdf[k] >= u (an inclusive CDF, binary search;
+    hi where none is)."""
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if cdf[mid] < u:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo

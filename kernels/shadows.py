@@ -43,7 +43,7 @@ from .emitters import Emitters, spot_falloff
 from .geometry import Geometry, face_normal, find_face, medium_after, ray_triangle, shading_normal
 from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
 from .media import STUCK_CROSSINGS, WALK_REACHED, Media, walk
-from .sampling import coordinate_system, to_local
+from .sampling import cdf_index, coordinate_system, to_local
 from .tangents import camera_ray_adjoint, camera_ray_tangent, finite3, hit_adjoint, hit_tangent, project
 from .vertex_edges import edge_vertex, scatter_value
 from .volpath import VERTEX_SURFACE, Options
@@ -151,15 +151,7 @@ def first_surface(geo: Geometry, o: wp.vec3, d: wp.vec3, t_min: float):
 @wp.func
 def shadow_row(sh: Shadows, u: float) -> int:
     """The row k whose inclusive CDF value is the first >= u (binary search): probability sh.pdf[k]."""
-    lo = int(0)
-    hi = sh.count - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if sh.cdf[mid] < u:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
+    return cdf_index(sh.cdf, 0, sh.count - 1, u)
 
 
 @wp.func

@@ -55,7 +55,8 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
         raise ValueError(f"direction {direction.tolist()} for {param} contains NaN or inf")
     D = Differentiator(scene, [param], spp, seed, sensor, threads, device)
     e, se = _edge_counts(D.spp, sppe, sppse, D.W * D.H)
-    tangents = pixel_tangents(D, param, direction)
+    vel = velocities(D.ds, param, direction)    # the world arrays' velocities, float64 placement
+    tangents = pixel_tangents(D, param, direction, vel)
     n_pix = D.W * D.H
     out = np.zeros((n_pix, 3), np.float64)
     row_bytes = sum(2 * live.capacity for live, _ in tangents.values())   # a row's values and gradients
@@ -85,7 +86,7 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
     img = out.reshape(D.H, D.W, 3).astype(np.float32)
     if geometric:
         terms = BoundaryTerms(D.ds, geometric, seed, e, se, D.threads)
-        img = img + terms.derivative_image_from(velocities(D.ds, param, np.asarray(direction)))
+        img = img + terms.derivative_image_from(vel)
     return check_finite_result(img, f"derivative image by {param}")
 
 
@@ -106,9 +107,11 @@ def _copied_arrays(ds: DeviceScene):
             yield name, getattr(getattr(ds, _STRUCT_OF[prefix]), field)
 
 
-def pixel_tangents(D: Differentiator, param: str, direction: np.ndarray) -> dict[str, tuple[wp.array, np.ndarray]]:
+def pixel_tangents(D: Differentiator, param: str, direction: np.ndarray,
+                   vel: dict[int, np.ndarray]) -> dict[str, tuple[wp.array, np.ndarray]]:
     """{PixelCopies field: (live array, ẋ)}: the velocity ẋ = ∂x/∂π · direction (float64,
     shaped like x.numpy()) of each live array x that the parameter moves, nonzero ones only.
+    vel: `velocities(D.ds, param, direction)`.
 
     - x is the parameter's own array: ẋ is `direction` at its entries (a scalar stored as
       RGB moves all three channels);
@@ -120,7 +123,7 @@ def pixel_tangents(D: Differentiator, param: str, direction: np.ndarray) -> dict
     ds = D.ds
     kind = D.scene.params.entry(param)[0]
     leaf, i0, count = ds.leaf(param)
-    placed = velocities(ds, param, direction) if kind in ("shape", "sensor") else {}
+    placed = vel if kind in ("shape", "sensor") else {}
     out = {}
     for name, live in _copied_arrays(ds):
         if not live.requires_grad:
