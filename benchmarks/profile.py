@@ -43,7 +43,7 @@ import warp as wp  # noqa: E402
 from warp_rte.kernels.camera import Camera  # noqa: E402
 from warp_rte.kernels.emitters import Emitters, sample_emitter  # noqa: E402
 from warp_rte.kernels.geometry import Geometry, find_face, ray_triangle, shading_normal  # noqa: E402
-from warp_rte.kernels.media import Media, walk  # noqa: E402
+from warp_rte.kernels.media import Media, WalkLog, walk  # noqa: E402
 from warp_rte.kernels.volpath import Options, render_kernel, sample_start, transmittance  # noqa: E402
 
 
@@ -78,7 +78,7 @@ def flight_kernel(geo: Geometry, media: Media, em: Emitters, cam: Camera, opt: O
     if nee == 1 and t < 1.0e29:
         x = o + t * d
         wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
-        T, rng = transmittance(geo, media, x, wl, dist, medium, face, rng)
+        T, rng = transmittance(geo, media, WalkLog(), 0, x, wl, dist, medium, face, rng)
         r = r + wp.cw_mul(T, le_w)
     out[tid] = r
 
@@ -124,7 +124,7 @@ def profile(xml: Path, spp: int, repeat: int) -> tuple[list[list[str]], dict]:
     wp.synchronize()
 
     # the gradient on one thread, the whole film: forward segments, adjoint segments, the rest
-    buf = dm._Adjoints(ds)
+    buf = dm._Adjoints(ds, D.chain_arrays())
     adj = np.ones((n_pix, 3), np.float32)
     chunks = [(r0 * D.W, r1 * D.W) for r0, r1 in row_chunks(D.H)]
     for _ in range(2):                 # the first pass loads the module and warms the caches

@@ -45,7 +45,7 @@ from .emitters import Emitters
 from .geometry import Geometry
 from .linear import (MODE_FORWARD, MODE_REVERSE, BoundaryOptions, Linear, MovingVertex, Segment,
                      beta_before_flight, camera_segment, moving_vertex)
-from .media import Media
+from .media import Media, WalkLog
 from .sampling import cdf_index
 from .shadow_volumes import shadow_segment
 from .shadows import SHADOW_VERTEX_SEED, Shadows, shadow_vertex
@@ -204,7 +204,7 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
             seg.beta = beta_before_flight(opt, beta, depth)
             (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
              v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-                geo, bsdfs, media, em, opt,
+                geo, bsdfs, media, em, opt, WalkLog(),
                 o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
             if v_kind == VERTEX_NONE:
                 alive = 0

@@ -34,6 +34,40 @@ MAX_LIVE_CROSSINGS = wp.constant(4)
 STUCK_CROSSINGS = wp.constant(1024)   # a ray that crosses more is stuck in coplanar faces
 crossing_faces = wp.types.vector(length=4, dtype=int)      # (MAX_LIVE_CROSSINGS,) face or -1
 crossing_jumps = wp.types.matrix(shape=(4, 3), dtype=float)  # a row per crossing: σ⁺ - σ⁻ (RGB)
+WALK_SEGMENTS = wp.constant(5)          # segments of a walk with MAX_LIVE_CROSSINGS crossings
+segment_media = wp.types.vector(length=5, dtype=int)       # (WALK_SEGMENTS,) medium or -1
+segment_lengths = wp.types.vector(length=5, dtype=float)   # (WALK_SEGMENTS,) weighted length
+
+# What `walk` does with its WalkLog.
+WALK_LOG_OFF = wp.constant(0)      # walk, record nothing
+WALK_LOG_WRITE = wp.constant(1)    # walk, and write a WalkRecord to walks_out[slot]
+WALK_LOG_READ = wp.constant(2)     # replay walks_in[slot] instead of walking, where it has one
+
+
+@wp.struct
+class WalkRecord:
+    """What a walk found, for the adjoint launch to replay without walking again
+    (`walk`, docs/gradient.md "Recorded walks"): 88 bytes."""
+    outcome: int                   # WALK_*; -1: not replayable, the adjoint walks again
+    face: int
+    t: float
+    rng: wp.uint32                 # the random state after the walk
+    n_cross: int
+    c_face: crossing_faces
+    logw: wp.vec3                  # the log weight's value
+    seg_medium: segment_media      # medium of each segment (-1: vacuum)
+    seg_length: segment_lengths    # the length each segment's weight -σt length was taken over
+
+
+@wp.struct
+class WalkLog:
+    """The walk records of one differentiable launch: slot base + j is the j-th walk of the
+    path whose slots start at `base` (kernels/volpath.py sets it per path). Two arrays,
+    so that no kernel reads an array it writes (docs/warp-notes.md, array overwrites)."""
+    mode: int                                 # WALK_LOG_*
+    base: int
+    walks_out: wp.array(dtype=WalkRecord)     # WALK_LOG_WRITE: (paths x walks a path,)
+    walks_in: wp.array(dtype=WalkRecord)      # WALK_LOG_READ: the forward launch's records
 
 
 @wp.struct
@@ -214,15 +248,42 @@ def boundary_log_weight(geo: Geometry, face: int, o: wp.vec3, d: wp.vec3,
 
 
 @wp.func(inline=True)
+def homogeneous_flight(media: Media, m: int, o_d: wp.vec3, t_cur: float, t_end: float,
+                       face: int, sampled: int, rng: wp.uint32):
+    """One segment [t_cur, t_end] of a walk in homogeneous medium m (detached distances).
+    Free flight samples a distance with one RGB channel chosen uniformly.
+    Returns (log weight (`segment_log_weight`), collided (1: a real collision at t_col),
+    t_col, the weighted length (0: no weight, on escaping), rng)."""
+    collided = int(0)
+    t_col = t_end
+    if sampled == 1:
+        sig_d = detach_v(sigma_t_at(media, m, o_d))
+        c = wp.min(int(wp.randf(rng) * 3.0), 2)
+        s = -wp.log(1.0 - wp.randf(rng)) / wp.max(sig_d[c], 1.0e-30)
+        if t_cur + s < t_end:
+            collided = 1
+            t_col = t_cur + s
+    length = float(0.0)
+    logw = wp.vec3(0.0)
+    if collided == 1 or face >= 0 or sampled == 0:
+        length = t_col - t_cur
+        logw = segment_log_weight(media, m, length, sampled, collided)
+    return logw, collided, t_col, length, rng
+
+
+@wp.func(inline=True)
 def walk_loop(geo: Geometry, media: Media,
-         o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
-         rng: wp.uint32):
-    """The dynamic loop of `walk` (t_max detached: walk differentiates the end): its
-    outputs, then the first MAX_LIVE_CROSSINGS crossings
-    (face or -1, jump of σt) and the number of crossings, for walk to differentiate. A separate
-    function because Warp's adjoint of code *after* a dynamic loop, in the same function,
-    sees the loop's variables at their initial values (measured); returned from a call,
-    they are recomputed."""
+              o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
+              rng: wp.uint32):
+    """The dynamic loop of `walk` (t_max detached: walk differentiates the end).
+
+    Returns walk's outputs, then the first MAX_LIVE_CROSSINGS crossings (face or -1, jump
+    of σt) and the number of crossings, for walk to differentiate, then what a
+    `WalkRecord` keeps: the medium and weighted length of each of the first WALK_SEGMENTS
+    segments, and whether the walk can be replayed from them (only homogeneous segments,
+    at most MAX_LIVE_CROSSINGS crossings). A separate function because Warp's adjoint of
+    code *after* a dynamic loop, in the same function, sees the loop's variables at their
+    initial values (measured); returned from a call, they are recomputed."""
     o_d = detach_v(o)
     d_d = detach_v(d)
     logw = wp.vec3(0.0)
@@ -232,37 +293,32 @@ def walk_loop(geo: Geometry, media: Media,
     face_out = int(-1)
     t_out = float(t_max)
     n_cross = int(0)
-    # the first MAX_LIVE_CROSSINGS crossings: face and jump σ⁺ - σ⁻ there
     c_face = crossing_faces(-1, -1, -1, -1)
     c_jump = crossing_jumps()
+    seg_medium = segment_media(-1, -1, -1, -1, -1)
+    seg_length = segment_lengths()
+    replayable = int(1)
     while outcome < 0:
         face, t_hit = find_face(geo, o_d, d_d, t_cur, t_max, skip)
         t_end = t_hit           # detached end of this segment
         if face < 0 and sampled == 1:
             t_end = 1.0e30
-        hit_null = int(0)
-        if face >= 0:
-            hit_null = geo.shape_null[geo.tri_shape[face]]
         if medium >= 0:
             if media.type[medium] == MEDIUM_HOMOGENEOUS:
-                collided = int(0)
-                if sampled == 1:
-                    # sample a distance with one RGB channel chosen uniformly
-                    sig_d = detach_v(sigma_t_at(media, medium, o_d))
-                    uc = wp.randf(rng)
-                    c = wp.min(int(uc * 3.0), 2)
-                    u = wp.randf(rng)
-                    s = -wp.log(1.0 - u) / wp.max(sig_d[c], 1.0e-30)
-                    if t_cur + s < t_end:
-                        collided = 1
-                        t_out = t_cur + s
-                        outcome = WALK_MEDIUM
+                w, collided, t_col, length, rng = homogeneous_flight(media, medium, o_d, t_cur, t_end,
+                                                                     face, sampled, rng)
+                if n_cross < WALK_SEGMENTS:
+                    seg_medium[n_cross] = medium
+                    seg_length[n_cross] = length
                 if collided == 1:
-                    logw = logw + segment_log_weight(media, medium, t_out - t_cur, 1, 1)
-                elif face >= 0 or sampled == 0:
-                    logw = logw + segment_log_weight(media, medium, t_end - t_cur, sampled, 0)
+                    outcome = WALK_MEDIUM
+                    t_out = t_col
+                logw = logw + w
             else:
-                # delta tracking (sampled) / ratio tracking (transmittance) with majorant μ
+                # delta tracking (sampled) / ratio tracking (transmittance) with majorant μ.
+                # Written out here: moved into a function, even only its body, Warp's adjoint
+                # replays it with the wrong random numbers (measured: tests/test_parameters_fd.py)
+                replayable = 0
                 mu = wp.max(media.majorant[medium], 1.0e-30)
                 t = t_cur
                 tracking = int(1)
@@ -271,14 +327,11 @@ def walk_loop(geo: Geometry, media: Media,
                     if t >= t_end:
                         tracking = 0
                     else:
-                        x_d = o_d + t * d_d
-                        x = o + t * d
-                        sig = sigma_t_at(media, medium, x)
-                        sig_d = detach_v(sigma_t_at(media, medium, x_d))
+                        sig = sigma_t_at(media, medium, o + t * d)
+                        sig_d = detach_v(sigma_t_at(media, medium, o_d + t * d_d))
                         if sampled == 0:
                             # ratio tracking: T *= 1 - σt/μ
-                            f_d = 1.0 - mean3(sig_d) / mu
-                            if f_d <= 1.0e-12:
+                            if 1.0 - mean3(sig_d) / mu <= 1.0e-12:
                                 outcome = WALK_SURFACE     # transmittance 0
                                 tracking = 0
                             else:
@@ -296,11 +349,8 @@ def walk_loop(geo: Geometry, media: Media,
                                 logw = logw + log3((wp.vec3(mu) - sig) / (mu * (1.0 - p_real)))
         if outcome < 0:
             if face < 0:
-                if sampled == 1:
-                    outcome = WALK_ESCAPED
-                else:
-                    outcome = WALK_REACHED
-            elif hit_null == 0:
+                outcome = wp.where(sampled == 1, WALK_ESCAPED, WALK_REACHED)
+            elif geo.shape_null[geo.tri_shape[face]] == 0:
                 outcome = WALK_SURFACE
                 face_out = face
                 t_out = t_hit
@@ -308,17 +358,19 @@ def walk_loop(geo: Geometry, media: Media,
                 # cross the index-matched interface
                 m_next = medium_after(geo, face, d_d, medium)
                 x_c = o_d + t_hit * d_d
-                jump = detach_v(medium_sigma(media, m_next, x_c) - medium_sigma(media, medium, x_c))
                 if n_cross < MAX_LIVE_CROSSINGS:
                     c_face[n_cross] = face
-                    c_jump[n_cross] = jump
+                    c_jump[n_cross] = detach_v(medium_sigma(media, m_next, x_c) - medium_sigma(media, medium, x_c))
                 medium = m_next
                 t_cur = t_hit
                 skip = face
                 n_cross = n_cross + 1
                 if n_cross > STUCK_CROSSINGS:
                     outcome = WALK_SURFACE     # a degenerate ray stuck in coplanar faces
-    return outcome, face_out, t_out, medium, logw, rng, c_face, c_jump, n_cross
+    if n_cross > MAX_LIVE_CROSSINGS:
+        replayable = 0
+    return (outcome, face_out, t_out, medium, logw, rng, c_face, c_jump, n_cross,
+            seg_medium, seg_length, replayable)
 
 
 @wp.func
@@ -355,23 +407,64 @@ def _adj_nth_crossing(geo: Geometry, media: Media, o: wp.vec3, d: wp.vec3, mediu
 
 
 @wp.func(inline=True)
-def walk(geo: Geometry, media: Media,
-         o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
-         rng: wp.uint32):
-    """Follow the ray o + t d from t = 0 through index-matched (null) interfaces.
+def replay_walk(media: Media, rec: WalkRecord):
+    """walk_loop's outputs from a WalkRecord, without walking. The log weight is the
+    recorded value plus, for each segment, -(σt(π) - σt_detached) · length: zero in value,
+    with the derivative of the -σt length the walk took in that segment (homogeneous
+    media only: `segment_log_weight`'s other terms are detached). The σt jumps at the
+    crossings are recomputed from the segments' media as walk_loop computed them."""
+    logw = rec.logw
+    for k in range(rec.n_cross + 1):         # summed linearly: replays correctly (dynamic)
+        m = rec.seg_medium[k]
+        if m >= 0:
+            sig = sigma_t_at(media, m, wp.vec3(0.0))
+            logw = logw - (sig - detach_v(sig)) * rec.seg_length[k]
+    c_jump = crossing_jumps()
+    x = wp.vec3(0.0)                         # homogeneous σt does not depend on position
+    for k in range(MAX_LIVE_CROSSINGS):
+        if k < rec.n_cross:
+            c_jump[k] = detach_v(medium_sigma(media, rec.seg_medium[k + 1], x)
+                                 - medium_sigma(media, rec.seg_medium[k], x))
+    return (rec.outcome, rec.face, rec.t, rec.seg_medium[rec.n_cross], logw, rec.rng,
+            rec.c_face, c_jump, rec.n_cross)
 
-    start_face: the triangle the origin lies on (-1 for a point inside a medium); it is
-    never hit again, and crossed interfaces likewise.
 
-    sampled = 1: free-flight sampling; stops at a real collision in a medium, at the first
-                 non-null surface, or on escaping.
-    sampled = 0: transmittance to t_max; stops at t_max or at a blocking surface.
-    Returns (outcome, face, t (detached distance of the event), medium at the event,
-    log weight (RGB, differentiable), rng).
+@wp.func(inline=True)
+def logged_walk(geo: Geometry, media: Media, log: WalkLog, slot: int,
+                o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
+                rng: wp.uint32):
+    """`walk`, which records itself in `log` (WALK_LOG_WRITE) or is replayed from the
+    record (WALK_LOG_READ) at slot log.base + slot.
+
+    Why: Warp's adjoint of a function replays its forward code, at every level of nesting,
+    so the adjoint launch of the path kernel ran each walk's BVH queries and tracking
+    about five times (docs/gradient.md). Replayed from its record, a walk costs a read.
     """
     medium_start = medium
-    outcome, face_out, t_out, medium, logw, rng, c_face, c_jump, n_cross = walk_loop(
-        geo, media, o, d, medium, start_face, detach_f(t_max), sampled, rng)
+    i = log.base + slot
+    replay = int(0)
+    if log.mode == WALK_LOG_READ:
+        if log.walks_in[i].outcome >= 0:
+            replay = 1
+    if replay == 1:
+        outcome, face_out, t_out, medium, logw, rng, c_face, c_jump, n_cross = replay_walk(
+            media, log.walks_in[i])
+    else:
+        (outcome, face_out, t_out, medium, logw, rng, c_face, c_jump, n_cross,
+         seg_medium, seg_length, replayable) = walk_loop(geo, media, o, d, medium, start_face,
+                                                          detach_f(t_max), sampled, rng)
+        if log.mode == WALK_LOG_WRITE:
+            rec = WalkRecord()
+            rec.outcome = wp.where(replayable == 1, outcome, -1)
+            rec.face = face_out
+            rec.t = t_out
+            rec.rng = rng
+            rec.n_cross = n_cross
+            rec.c_face = c_face
+            rec.logw = detach_v(logw)
+            rec.seg_medium = seg_medium
+            rec.seg_length = seg_length
+            log.walks_out[i] = rec
     o_d = detach_v(o)
     d_d = detach_v(d)
     # ---------------- motion of the segment ends (see the module docstring), outside the loop
@@ -387,3 +480,21 @@ def walk(geo: Geometry, media: Media,
         elif outcome == WALK_REACHED:
             logw = logw - sig_end * (t_max - detach_f(t_max))                    # the end is t_max
     return outcome, face_out, t_out, medium, logw, rng
+
+
+@wp.func(inline=True)
+def walk(geo: Geometry, media: Media,
+         o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
+         rng: wp.uint32):
+    """Follow the ray o + t d from t = 0 through index-matched (null) interfaces.
+
+    start_face: the triangle the origin lies on (-1 for a point inside a medium); it is
+    never hit again, and crossed interfaces likewise.
+
+    sampled = 1: free-flight sampling; stops at a real collision in a medium, at the first
+                 non-null surface, or on escaping.
+    sampled = 0: transmittance to t_max; stops at t_max or at a blocking surface.
+    Returns (outcome, face, t (detached distance of the event), medium at the event,
+    log weight (RGB, differentiable), rng).
+    """
+    return logged_walk(geo, media, WalkLog(), 0, o, d, medium, start_face, t_max, sampled, rng)

@@ -21,7 +21,8 @@ from .bsdf import BSDFs, bsdf_delta_weight, bsdf_eval, bsdf_pdf, bsdf_sample
 from .camera import Camera, camera_ray
 from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
 from .geometry import Geometry, medium_after, ray_triangle, shading_normal
-from .media import WALK_ESCAPED, WALK_MEDIUM, WALK_REACHED, Media, albedo_at, sigma_t_at, walk
+from .media import (WALK_ESCAPED, WALK_LOG_OFF, WALK_MEDIUM, WALK_REACHED, Media, WalkLog, albedo_at,
+                    logged_walk, sigma_t_at)
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local, to_world
 
@@ -35,6 +36,9 @@ VERTEX_ESCAPED = wp.constant(3)   # no vertex: the free flight left the scene
 # launches; 4 and 8 ran about as fast, and 4 compiles faster (docs/gradient.md).
 GRAD_SEGMENT = 4
 wp.set_module_options({"max_unroll": GRAD_SEGMENT})
+# Walks one scattering event makes (free flight, next-event transmittance), and so the
+# WalkRecord slots of one path in one differentiable launch.
+WALKS_PER_PATH = wp.constant(2 * GRAD_SEGMENT)
 
 
 @wp.struct
@@ -140,12 +144,12 @@ def read_pixel_copies(pc: PixelCopies, r: int, geo: Geometry, bsdfs: BSDFs, medi
 
 
 @wp.func(inline=True)
-def transmittance(geo: Geometry, media: Media, x: wp.vec3, w: wp.vec3,
+def transmittance(geo: Geometry, media: Media, log: WalkLog, slot: int, x: wp.vec3, w: wp.vec3,
                   dist: float, medium: int, x_face: int, rng: wp.uint32):
     """Transmittance from x (on triangle x_face, or -1) along w over `dist`, through null
-    interfaces: (T (RGB), rng)."""
-    outcome, face, t, m, logw, rng = walk(geo, media, x, w, medium, x_face,
-                                          dist * (1.0 - 1.0e-5), 0, rng)
+    interfaces, recorded in `log` at `slot` (logged_walk): (T (RGB), rng)."""
+    outcome, face, t, m, logw, rng = logged_walk(geo, media, log, slot, x, w, medium, x_face,
+                                                 dist * (1.0 - 1.0e-5), 0, rng)
     T = wp.vec3(0.0)
     if outcome == WALK_REACHED:
         T = wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
@@ -153,7 +157,7 @@ def transmittance(geo: Geometry, media: Media, x: wp.vec3, w: wp.vec3,
 
 
 @wp.func(inline=True)
-def medium_nee(geo: Geometry, media: Media, em: Emitters, x: wp.vec3,
+def medium_nee(geo: Geometry, media: Media, em: Emitters, log: WalkLog, slot: int, x: wp.vec3,
                wi_view: wp.vec3, medium: int, rng: wp.uint32):
     """Next-event estimation at a medium vertex x: fp · Le G / p · T · w_mis (RGB, the
     throughput's to multiply; 0 where the medium does not sample emitters). The MIS weight
@@ -162,7 +166,7 @@ def medium_nee(geo: Geometry, media: Media, em: Emitters, x: wp.vec3,
     if media.sample_emitters[medium] == 1:
         wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
         if le_w[0] + le_w[1] + le_w[2] > 0.0:
-            T, rng = transmittance(geo, media, x, wl, dist, medium, -1, rng)
+            T, rng = transmittance(geo, media, log, slot, x, wl, dist, medium, -1, rng)
             fp = phase_eval(media.phase_type[medium], media.g[medium], wi_view, wl)
             mis = float(1.0)
             if pdf_l > 0.0:
@@ -173,7 +177,7 @@ def medium_nee(geo: Geometry, media: Media, em: Emitters, x: wp.vec3,
 
 @wp.func
 def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
-           em: Emitters, opt: Options,
+           em: Emitters, opt: Options, log: WalkLog,
            o: wp.vec3, d: wp.vec3, beta: wp.vec3, L: wp.vec3, medium: int, depth: int,
            alive: int, last_pos: wp.vec3, last_pdf: float, count_direct: int, o_face: int,
            rng: wp.uint32):
@@ -191,6 +195,8 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
     at a medium vertex), the medium the ray arrived through, the face (-1 in a medium), and
     the depth before this event. The vertex is reported even when the path ends at it.
     Callers call it for live paths only (alive = 1): every caller tests `alive` first.
+    The event's free flight and its next-event walk are slots 2 (depth mod GRAD_SEGMENT)
+    and that + 1 of `log` (logged_walk): distinct for the GRAD_SEGMENT events of a launch.
     """
     # ---------------- Russian roulette (Mitsuba: q = min(max β, 0.95) past rr_depth)
     if depth > opt.rr_depth:
@@ -206,8 +212,9 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
                VERTEX_NONE, o, beta, medium, -1, depth
 
     # ---------------- free flight to the next event (through null interfaces)
-    outcome, face, t_d, medium, logw, rng = walk(geo, media, o, d, medium, o_face,
-                                                 1.0e30, 1, rng)
+    slot = 2 * (depth % GRAD_SEGMENT)            # this event's walks in `log`: slot, slot + 1
+    outcome, face, t_d, medium, logw, rng = logged_walk(geo, media, log, slot, o, d, medium, o_face,
+                                                        1.0e30, 1, rng)
     beta = wp.cw_mul(beta, wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2])))
     wi_view = -d                                   # toward the previous vertex
     show = 1
@@ -239,7 +246,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
         g = media.g[medium]
         g_d = detach_f(g)
         ptype = media.phase_type[medium]
-        nee, rng = medium_nee(geo, media, em, x, wi_view, medium, rng)
+        nee, rng = medium_nee(geo, media, em, log, slot + 1, x, wi_view, medium, rng)
         L = L + wp.cw_mul(beta, nee)
         # ---------------- phase sampling: weight fp(π) / fp_detached
         u = wp.vec2(wp.randf(rng), wp.randf(rng))
@@ -285,7 +292,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
         wl_loc = to_local(frame, wl)
         f = bsdf_eval(bsdfs, b, wi_loc, wl_loc)
         if le_w[0] + le_w[1] + le_w[2] > 0.0 and f[0] + f[1] + f[2] > 0.0:
-            T, rng = transmittance(geo, media, x, wl, dist,
+            T, rng = transmittance(geo, media, log, slot + 1, x, wl, dist,
                                    medium_after(geo, face, detach_v(wl), medium), face, rng)
             mis = float(1.0)
             if pdf_l > 0.0:
@@ -347,10 +354,11 @@ def radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Optio
     beta = wp.vec3(1.0)
     L = wp.vec3(0.0)
     alive = int(1)
+    log = WalkLog()                                # WALK_LOG_OFF: nothing recorded
     while alive == 1:
         (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
          v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-            geo, bsdfs, media, em, opt,
+            geo, bsdfs, media, em, opt, log,
             o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
     return L, rng
 
@@ -375,7 +383,7 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
 @wp.kernel
 def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, media: Media,
                         em: Emitters, cam: Camera, opt: Options, first: int,
-                        s_in: PathStates, s_out: PathStates, pc: PixelCopies):
+                        s_in: PathStates, s_out: PathStates, pc: PixelCopies, log: WalkLog):
     """Differentiable: GRAD_SEGMENT scattering events of `opt.paths_per_thread` camera paths
     a thread (path i = tid * paths_per_thread + j < opt.path_count).
 
@@ -385,6 +393,8 @@ def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, media: Media,
     reverse order (warp_rte.differentiate), this is term (A) for paths of any depth.
     With pc.rows > 0 each path reads its pixel's copies of the differentiated arrays
     (PixelCopies): a derivative image in one adjoint launch a channel.
+    The forward launch records its walks in `log` (WALK_LOG_WRITE, WALKS_PER_PATH slots a
+    path) and the adjoint launch replays them (WALK_LOG_READ) instead of walking again.
     The loop over a thread's paths is dynamic, which the adjoint replays correctly: its
     body carries nothing from one path to the next. Several paths a thread, because each
     thread copies the launch's structs (several KB, twice in the adjoint) before it starts.
@@ -392,6 +402,7 @@ def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, media: Media,
     for j in range(opt.paths_per_thread):
         i = wp.tid() * opt.paths_per_thread + j
         if i < opt.path_count:
+            log.base = i * WALKS_PER_PATH
             if pc.rows > 0:
                 geo, bsdfs, media, em, cam = read_pixel_copies(pc, i / opt.sample_count, geo, bsdfs,
                                                                media, em, cam)
@@ -424,7 +435,7 @@ def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, media: Media,
                 if alive == 1:      # an ended path costs nothing more (structs are passed by value)
                     (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
                      v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-                        geo, bsdfs, media, em, opt,
+                        geo, bsdfs, media, em, opt, log,
                         o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
             s_out.o[i] = o
             s_out.d[i] = d

@@ -10,7 +10,7 @@ import warp as wp
 
 import warp_rte as wr
 from warp_rte.kernels.geometry import Geometry
-from warp_rte.kernels.media import Media
+from warp_rte.kernels.media import Media, WalkLog
 from warp_rte.kernels.volpath import transmittance
 from warp_rte.upload import DeviceScene
 
@@ -22,7 +22,7 @@ def transmittance_kernel(geo: Geometry, media: Media, o: wp.array(dtype=wp.vec3)
                          d: wp.array(dtype=wp.vec3), out: wp.array(dtype=float)):
     i = wp.tid()
     rng = wp.rand_init(1, i)
-    T, rng = transmittance(geo, media, o[i], wp.normalize(d[i]), 100.0, -1, -1, rng)
+    T, rng = transmittance(geo, media, WalkLog(), 0, o[i], wp.normalize(d[i]), 100.0, -1, -1, rng)
     out[i] = T[0]
 
 
@@ -72,7 +72,7 @@ def transmittance_to_point_kernel(geo: Geometry, media: Media, o: wp.array(dtype
     rng = wp.rand_init(1, i)
     v = p[i] - o[i]
     dist = wp.length(v)
-    T, rng = transmittance(geo, media, o[i], v / dist, dist, 0, -1, rng)
+    T, rng = transmittance(geo, media, WalkLog(), 0, o[i], v / dist, dist, 0, -1, rng)
     out[i] = T[0]
 
 

@@ -82,7 +82,7 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
 
     if tangents:                               # else the interior term is zero
         run_tasks(work, chunks, D.threads, progress, "derivative image",
-                  worker_state=lambda: _Adjoints(D.ds, *_pixel_copies(D.ds, tangents, rows)))
+                  worker_state=lambda: _Adjoints(D.ds, D.chain_arrays(), *_pixel_copies(D.ds, tangents, rows)))
     img = out.reshape(D.H, D.W, 3).astype(np.float32)
     if geometric:
         terms = BoundaryTerms(D.ds, geometric, seed, e, se, D.threads)

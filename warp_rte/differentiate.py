@@ -18,6 +18,7 @@ warp_rte.derivative_images in forward mode, from the velocities of those arrays.
 """
 from __future__ import annotations
 
+import threading
 import warnings
 from typing import Iterable, Sequence
 
@@ -30,7 +31,8 @@ from .kernels.camera import Camera
 from .kernels.emitters import Emitters
 from .kernels.geometry import Geometry
 from .kernels.media import Media
-from .kernels.volpath import PathStates, PixelCopies, path_segment_kernel
+from .kernels.media import WALK_LOG_OFF, WALK_LOG_READ, WALK_LOG_WRITE, WalkLog, WalkRecord
+from .kernels.volpath import WALKS_PER_PATH, PathStates, PixelCopies, path_segment_kernel
 from .launch import default_threads, row_chunks, run_tasks
 from .render import INT32_MAX, check_film, check_finite_result, check_spp_seed, is_int, make_options
 from .scene import Scene
@@ -43,6 +45,10 @@ from .upload import DeviceScene
 SAMPLES_PER_LAUNCH = 4096
 # Paths one thread of the path kernel follows (path_segment_kernel says why).
 PATHS_PER_THREAD = 64
+# Memory one worker's chain may spend on walk records (kernels/media.py, WalkRecord): the
+# launches of a chain past it walk again in their adjoint instead of replaying the record.
+# 4096 paths take 2.9 MB a launch, so 22 launches (88 scattering events) are recorded.
+WALK_LOG_BYTES = 64 << 20
 
 _GEOMETRIC = {"shape": ("translate", "rotate", "vertex_positions"),
               "sensor": ("translate", "rotate", "fov"),
@@ -156,29 +162,63 @@ def _path_states(n: int, device: str) -> tuple[PathStates, wp.array]:
     return st, grads
 
 
-class _Adjoints:
-    """One worker's copies of the path kernel's live inputs, each with its own gradients,
-    and its path states and recorded launches, kept from one chain of launches to the next
-    (allocating twelve arrays cost 0.27 ms, ten launches' worth, each time)."""
+class _ChainArrays:
+    """One worker thread's path states and walk records for chains of launches, reused
+    by all the chains and chunks the thread runs (chains on one thread run one after the
+    other). Fresh arrays for every chunk cost more than the launches of a short chain:
+    allocating twelve arrays cost 0.27 ms, and the first writes to fresh walk records
+    fault in their pages (S1: 520 ns a sample)."""
 
-    def __init__(self, ds: DeviceScene, copies: PixelCopies | None = None,
+    def __init__(self, device: str):
+        self.device = device
+        self._states: dict[tuple[int, int], tuple[PathStates, wp.array]] = {}
+        self._walk_logs: dict[tuple[int, int], tuple[WalkLog, WalkLog]] = {}
+
+    def states(self, k: int, n: int) -> PathStates:
+        """The k-th path states of a chain of n paths (its contents are the last chain's)."""
+        if (k, n) not in self._states:
+            self._states[k, n] = _path_states(n, self.device)
+        return self._states[k, n][0]
+
+    def zero_state_grads(self, k: int, n: int) -> None:
+        self._states[k, n][1].zero_()
+
+    def walk_logs(self, k: int, n: int) -> tuple[WalkLog, WalkLog]:
+        """(the forward launch's, the adjoint launch's) WalkLog of launch k of a chain of
+        n paths: one record array, written by the one and read by the other; both
+        WALK_LOG_OFF past the chain's WALK_LOG_BYTES."""
+        if (k, n) not in self._walk_logs:
+            slots = n * WALKS_PER_PATH
+            record = (k + 1) * slots * wp.types.type_size_in_bytes(WalkRecord) <= WALK_LOG_BYTES
+            walks = wp.empty(slots if record else 0, dtype=WalkRecord, device=self.device)
+            empty = wp.empty(0, dtype=WalkRecord, device=self.device)
+            logs = []
+            for mode, out, inp in ((WALK_LOG_WRITE, walks, empty), (WALK_LOG_READ, empty, walks)):
+                log = WalkLog()
+                log.mode = mode if record else WALK_LOG_OFF
+                log.base = 0
+                log.walks_out = out
+                log.walks_in = inp
+                logs.append(log)
+            self._walk_logs[k, n] = (logs[0], logs[1])
+        return self._walk_logs[k, n]
+
+
+class _Adjoints:
+    """One chunk's (or one worker's) copies of the path kernel's live inputs, each with its
+    own gradients, and the launches recorded with them, kept from one chain of launches to
+    the next. Path states and walk records come from `chain`, the worker thread's
+    (Differentiator.chain_arrays)."""
+
+    def __init__(self, ds: DeviceScene, chain: _ChainArrays, copies: PixelCopies | None = None,
                  copies_of: dict[str, tuple[wp.array, np.ndarray]] | None = None):
         made = [_struct_view(cls, s) for cls, s in _scene_structs(ds)]
         self.structs = [m[0] for m in made]
         self._grads = [g for m in made for g in m[1].values()]
         self.copies = no_copies(ds.device) if copies is None else copies
         self.copies_of = copies_of or {}      # derivative_image: {field: (rows array, velocity)}
-        self._states: dict[tuple[int, int], tuple[PathStates, wp.array]] = {}
+        self.chain = chain
         self.launches: dict[tuple[int, int, bool], wp.Launch] = {}   # see Differentiator._launch
-
-    def states(self, k: int, n: int) -> PathStates:
-        """The k-th path states of a chain of n paths (its contents are the last chain's)."""
-        if (k, n) not in self._states:
-            self._states[k, n] = _path_states(n, self.structs[0].vertices.device)
-        return self._states[k, n][0]
-
-    def zero_state_grads(self, k: int, n: int) -> None:
-        self._states[k, n][1].zero_()
 
     def zero(self) -> None:
         for _, g in self._grads:
@@ -210,6 +250,13 @@ class Differentiator:
         self.seed = seed
         self.W, self.H = check_film(cam.width, cam.height, cam.id)
         self.threads = default_threads() if threads is None else int(threads)
+        self._chains: dict[int, _ChainArrays] = {}
+        self._chains_lock = threading.Lock()
+
+    def chain_arrays(self) -> _ChainArrays:
+        """The calling worker thread's _ChainArrays, made at its first call."""
+        with self._chains_lock:
+            return self._chains.setdefault(threading.get_ident(), _ChainArrays(self.device))
 
     def trace(self, p0: int, p1: int, s0: int, count: int, buf: _Adjoints) -> list:
         """Forward launches of the path kernel for pixels [p0, p1), samples [s0, s0 + count)
@@ -219,10 +266,10 @@ class Differentiator:
         opt = make_options(self.scene, self.spp, self.seed, p0, s0, count)
         opt.path_count = n
         opt.paths_per_thread = PATHS_PER_THREAD
-        states = [buf.states(0, 1)]           # a placeholder: launch 0 starts at the camera
+        states = [buf.chain.states(0, 1)]           # a placeholder: launch 0 starts at the camera
         while True:
             self._launch(buf, opt, len(states) - 1, n, adjoint=False)
-            states.append(buf.states(len(states), n))
+            states.append(buf.chain.states(len(states), n))
             if not states[-1].alive.numpy().any():
                 return opt, states
 
@@ -232,7 +279,7 @@ class Differentiator:
         path's radiance (the pixel's adjoint / spp)."""
         n = len(states[-1].L)
         for k in range(1, len(states)):       # states[0], the placeholder, is never read
-            buf.zero_state_grads(k, n)
+            buf.chain.zero_state_grads(k, n)
         states[-1].L.grad.assign(adj_paths)
         for k in range(len(states) - 2, -1, -1):
             self._launch(buf, opt, k, n, adjoint=True)
@@ -255,9 +302,10 @@ class Differentiator:
         cmd = buf.launches.get(key)
         if cmd is None:
             g, b, m, e, c = buf.structs
-            s_in = buf.states(0, 1) if k == 0 else buf.states(k, n)
+            s_in = buf.chain.states(0, 1) if k == 0 else buf.chain.states(k, n)
             # struct adjoints go to the .grad of the structs' own arrays (see _struct_view)
-            args = [g, b, m, e, c, opt, int(k == 0), s_in, buf.states(k + 1, n), buf.copies]
+            log = buf.chain.walk_logs(k, n)[1 if adjoint else 0]
+            args = [g, b, m, e, c, opt, int(k == 0), s_in, buf.chain.states(k + 1, n), buf.copies, log]
             cmd = wp.launch(path_segment_kernel, dim=_threads(opt), device=self.device, inputs=args,
                             adj_inputs=args if adjoint else [], adjoint=adjoint, record_cmd=True)
             buf.launches[key] = cmd
@@ -321,7 +369,7 @@ def gradient(scene: Scene, image_adjoint: np.ndarray, params: Sequence[str],
 
     def work(chunk: tuple[int, int]) -> _Adjoints:
         p0, p1 = chunk
-        buf = _Adjoints(D.ds)
+        buf = _Adjoints(D.ds, D.chain_arrays())
         if np.any(flat[p0:p1] != 0):         # rows without adjoint contribute nothing
             D.accumulate(p0, p1, flat[p0:p1], buf)
         return buf
