@@ -21,7 +21,7 @@ from .bsdf import BSDFs, bsdf_delta_weight, bsdf_eval, bsdf_pdf, bsdf_sample
 from .camera import Camera, camera_ray
 from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
 from .geometry import Geometry, medium_after, ray_triangle, shading_normal
-from .media import (WALK_ESCAPED, WALK_LOG_OFF, WALK_MEDIUM, WALK_REACHED, Media, WalkLog, albedo_at,
+from .media import (WALK_ESCAPED, WALK_MEDIUM, WALK_REACHED, Media, WalkLog, albedo_at,
                     logged_walk, sigma_t_at)
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local, to_world
@@ -328,6 +328,11 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
            VERTEX_SURFACE, x, v_beta, v_medium, face, depth - 1
 
 
+# The same bounce, force-inlined, for the forward-only dynamic loop of `radiance`: an
+# inlined call copies none of the scene structs (several KB a call when it is not).
+bounce_inlined = wp.func(bounce.func, name="bounce_inlined", inline=True)
+
+
 @wp.func
 def sample_start(cam: Camera, opt: Options, pixel: int, s: int):
     """Random state and primary ray of sample s of a pixel (box filter over the pixel)."""
@@ -357,10 +362,15 @@ def radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Optio
     log = WalkLog()                                # WALK_LOG_OFF: nothing recorded
     while alive == 1:
         (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
-         v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
+         v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce_inlined(
             geo, bsdfs, media, em, opt, log,
             o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
     return L, rng
+
+
+# radiance, force-inlined into the render kernel's loop over samples: one call a sample
+# otherwise copies the scene structs.
+radiance_inlined = wp.func(radiance.func, name="radiance_inlined", inline=True)
 
 
 @wp.kernel(enable_backward=False)
@@ -375,7 +385,7 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
     acc = wp.vec3(0.0)
     for s in range(opt.spp):
         o, d, rng = sample_start(cam, opt, pixel, s)
-        L, rng = radiance(geo, bsdfs, media, em, opt, o, d, cam.medium, 0, -1, 1, o, 0.0, rng)
+        L, rng = radiance_inlined(geo, bsdfs, media, em, opt, o, d, cam.medium, 0, -1, 1, o, 0.0, rng)
         acc = acc + L
     image[tid] = acc / float(opt.spp)
 
