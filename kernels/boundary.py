@@ -45,13 +45,14 @@ from .emitters import Emitters
 from .geometry import Geometry
 from .linear import (MODE_FORWARD, MODE_REVERSE, BoundaryOptions, Linear, MovingVertex, Segment,
                      beta_before_flight, camera_segment, moving_vertex)
-from .media import Media, WalkLog
+from .media import Media
 from .sampling import cdf_index
 from .shadow_volumes import shadow_segment
 from .shadows import SHADOW_VERTEX_SEED, Shadows, shadow_vertex
 from .tangents import camera_ray_adjoint, edge_point_adjoint, edge_point_flow, finite3, hit_adjoint, project_adjoint, project_tangent
 from .vertex_edges import edge_vertex, vertex_edges
-from .volpath import VERTEX_ESCAPED, VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, Options, bounce, radiance
+from .volpath import (VERTEX_ESCAPED, VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, Options, bounce,
+                      primal_log, radiance)
 
 VERTEX_EDGE_SEED = wp.constant(7919)      # offset of the seed of the vertex edge samples' streams
 CAMERA_EDGE_SEED = wp.constant(104729)    # offset of the seed of the camera edge samples' streams
@@ -204,7 +205,7 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
             seg.beta = beta_before_flight(opt, beta, depth)
             (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
              v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-                geo, bsdfs, media, em, opt, WalkLog(),
+                geo, bsdfs, media, em, opt, primal_log(),
                 o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
             if v_kind == VERTEX_NONE:
                 alive = 0

@@ -9,18 +9,26 @@ the same trilinear `grid_lookup` as the density.
 Differentiation (docs/warp-notes.md): the tracking loops are dynamic, so nothing that carries
 gradient may be carried from one iteration to the next. Every weight of the walk along one
 ray is therefore accumulated as a *sum of logarithms*; the caller takes `exp` of the sum.
-Inside the loop, a term may depend on the live medium arrays and on the live ray at a
-detached distance t (x = o + t d, the spatial form of docs/estimator.md (A)), but not on a
-loop-carried index: Warp's adjoint of a dynamic loop replays the body with such indices at
-their *updated* values (measured: the derivative of Σ g(prev) with prev = the previous
-iteration's index came out as Σ g(prev + 1)). So the distances to the crossed faces, which
-depend on the loop-carried face index, are detached in the loop, and their derivative is
-added after it: a segment boundary b between media with extinction σ⁻ and σ⁺ contributes
-(σ⁺(x_b) - σ⁻(x_b)) (b(π) - b_detached) to the log weight (zero in value; its derivative is
-∂T/∂b = -σ T at each end of each segment). The loop records the first MAX_LIVE_CROSSINGS
-crossings; later ones are found again after it, one by one (`nth_crossing`): a dynamic
-`for k in range(...)` loop whose body depends only on k and the walk's inputs replays
-correctly in the adjoint (measured), so every crossing is differentiated.
+Warp's adjoint of a dynamic loop replays the body with loop-carried values at their
+*updated* values (measured: a sum of g(prev), prev the previous iteration's index, came
+out as a sum of g(prev + 1); a segment's -σt length got the next segment's medium). So:
+- a homogeneous segment's log weight is detached in the loop, which records the segment's
+  medium and length; after the loop, `logged_walk` adds -(σt(π) - σt_detached) · length
+  for each segment (zero in value, the derivative of -σt length, docs/estimator.md (A));
+- in a heterogeneous medium the tracking terms stay live in the loop, at live points
+  x = o + t d with t detached (the spatial form of (A));
+- the distances to the crossed faces depend on the loop-carried face index, so they are
+  detached in the loop and their motion is added after it: a segment boundary b between
+  media with extinction σ⁻ and σ⁺ contributes (σ⁺(x_b) - σ⁻(x_b)) (b(π) - b_detached) to
+  the log weight (zero in value; its derivative is ∂T/∂b = -σ T at each end of each
+  segment).
+The loop records the first MAX_LIVE_CROSSINGS crossings and WALK_SEGMENTS segments; later
+ones are found again after it, one by one (`nth_crossing`): a dynamic `for k in
+range(...)` loop whose body depends only on k and the walk's inputs replays correctly in
+the adjoint (measured), so every crossing and segment is differentiated.
+
+A differentiable launch records each walk (`WalkRecord`, `WalkLog`) and its adjoint
+launch replays the record instead of walking again (docs/gradient.md, "Recorded walks").
 """
 import warp as wp
 
@@ -42,6 +50,8 @@ segment_lengths = wp.types.vector(length=5, dtype=float)   # (WALK_SEGMENTS,) we
 WALK_LOG_OFF = wp.constant(0)      # walk, record nothing
 WALK_LOG_WRITE = wp.constant(1)    # walk, and write a WalkRecord to walks_out[slot]
 WALK_LOG_READ = wp.constant(2)     # replay walks_in[slot] instead of walking, where it has one
+WALK_LOG_PRIMAL = wp.constant(3)   # walk, record nothing, and leave out the terms that are zero
+                                   # in value and carry the derivative (forward-only kernels)
 
 
 @wp.struct
@@ -278,12 +288,16 @@ def walk_loop(geo: Geometry, media: Media,
     """The dynamic loop of `walk` (t_max detached: walk differentiates the end).
 
     Returns walk's outputs, then the first MAX_LIVE_CROSSINGS crossings (face or -1, jump
-    of σt) and the number of crossings, for walk to differentiate, then what a
-    `WalkRecord` keeps: the medium and weighted length of each of the first WALK_SEGMENTS
-    segments, and whether the walk can be replayed from them (only homogeneous segments,
-    at most MAX_LIVE_CROSSINGS crossings). A separate function because Warp's adjoint of
-    code *after* a dynamic loop, in the same function, sees the loop's variables at their
-    initial values (measured); returned from a call, they are recomputed."""
+    of σt) and the number of crossings, then the medium and weighted length of the first
+    WALK_SEGMENTS - 1 segments and of the last one, for walk to differentiate, and whether
+    a WalkRecord can replay the walk (only homogeneous segments, at most
+    MAX_LIVE_CROSSINGS crossings). The log weight of homogeneous segments is detached
+    here: Warp's adjoint of this loop gives a segment's -σt length the medium and start of
+    the *next* segment (measured: ∂/∂σt of nested fog cubes came out 3× too large, or
+    with the wrong sign), so logged_walk adds its derivative after the loop. A separate
+    function because Warp's adjoint of code *after* a dynamic loop, in the same function,
+    sees the loop's variables at their initial values (measured); returned from a call,
+    they are recomputed."""
     o_d = detach_v(o)
     d_d = detach_v(d)
     logw = wp.vec3(0.0)
@@ -303,17 +317,16 @@ def walk_loop(geo: Geometry, media: Media,
         t_end = t_hit           # detached end of this segment
         if face < 0 and sampled == 1:
             t_end = 1.0e30
+        length = float(0.0)     # the weighted length of a homogeneous segment
         if medium >= 0:
             if media.type[medium] == MEDIUM_HOMOGENEOUS:
+                # detached: the derivative of -σt length is added after the loop (logged_walk)
                 w, collided, t_col, length, rng = homogeneous_flight(media, medium, o_d, t_cur, t_end,
                                                                      face, sampled, rng)
-                if n_cross < WALK_SEGMENTS:
-                    seg_medium[n_cross] = medium
-                    seg_length[n_cross] = length
                 if collided == 1:
                     outcome = WALK_MEDIUM
                     t_out = t_col
-                logw = logw + w
+                logw = logw + detach_v(w)
             else:
                 # delta tracking (sampled) / ratio tracking (transmittance) with majorant μ.
                 # Written out here: moved into a function, even only its body, Warp's adjoint
@@ -347,6 +360,9 @@ def walk_loop(geo: Geometry, media: Media,
                             else:
                                 # null collision: weight (μ - σt(π)) / (μ (1 - P_real))
                                 logw = logw + log3((wp.vec3(mu) - sig) / (mu * (1.0 - p_real)))
+        seg = wp.min(n_cross, WALK_SEGMENTS - 1)     # the last slot holds the last segment
+        seg_medium[seg] = medium
+        seg_length[seg] = length
         if outcome < 0:
             if face < 0:
                 outcome = wp.where(sampled == 1, WALK_ESCAPED, WALK_REACHED)
@@ -377,13 +393,16 @@ def walk_loop(geo: Geometry, media: Media,
 def nth_crossing(geo: Geometry, media: Media, o: wp.vec3, d: wp.vec3, medium: int,
                  start_face: int, t_max: float, k: int):
     """The k-th (from 0) index-matched crossing of the walk along o + t d (all detached)
-    from `medium` and `start_face`: its face and the jump σ⁺ - σ⁻ there. It follows the
-    same crossings as walk_loop, which only counted it, so that walk can differentiate its
-    motion with k as the only loop-carried input."""
+    from `medium` and `start_face`: its face, the jump σ⁺ - σ⁻ there, and the segment that
+    ends there (its medium and length). It follows the same crossings as walk_loop, which
+    only counted it, so that walk can differentiate its motion, and the -σt length of
+    the segment before it, with k as the only loop-carried input."""
     t_cur = float(0.0)
     skip = start_face
     face_k = int(-1)
     jump_k = wp.vec3(0.0)
+    medium_k = int(-1)
+    length_k = float(0.0)
     n = int(0)
     while n <= k:
         face, t_hit = find_face(geo, o, d, t_cur, t_max, skip)
@@ -392,41 +411,50 @@ def nth_crossing(geo: Geometry, media: Media, o: wp.vec3, d: wp.vec3, medium: in
             x_c = o + t_hit * d
             face_k = face
             jump_k = medium_sigma(media, m_next, x_c) - medium_sigma(media, medium, x_c)
+            medium_k = medium
+            length_k = t_hit - t_cur
         medium = m_next
         t_cur = t_hit
         skip = face
         n = n + 1
-    return face_k, jump_k
+    return face_k, jump_k, medium_k, length_k
 
 
 @wp.func_grad(nth_crossing)
 def _adj_nth_crossing(geo: Geometry, media: Media, o: wp.vec3, d: wp.vec3, medium: int,
-                      start_face: int, t_max: float, k: int, adj_face: int, adj_jump: wp.vec3):
+                      start_face: int, t_max: float, k: int, adj_face: int, adj_jump: wp.vec3,
+                      adj_medium: int, adj_length: float):
     """Detached: an empty adjoint, so that the adjoint of walk does not replay its queries."""
     pass
 
 
 @wp.func(inline=True)
+def segment_derivative(media: Media, m: int, length: float) -> wp.vec3:
+    """-(σt(π) - σt_detached) · length for a segment of detached `length` in medium m (0 in
+    vacuum and in heterogeneous media, whose weights are live in the tracking loop): zero
+    in value, with the derivative of the segment's -σt length; the other terms of
+    `segment_log_weight` are detached."""
+    if m < 0:
+        return wp.vec3(0.0)
+    if media.type[m] != MEDIUM_HOMOGENEOUS:
+        return wp.vec3(0.0)
+    sig = sigma_t_at(media, m, wp.vec3(0.0))
+    return -(sig - detach_v(sig)) * length
+
+
+@wp.func(inline=True)
 def replay_walk(media: Media, rec: WalkRecord):
-    """walk_loop's outputs from a WalkRecord, without walking. The log weight is the
-    recorded value plus, for each segment, -(σt(π) - σt_detached) · length: zero in value,
-    with the derivative of the -σt length the walk took in that segment (homogeneous
-    media only: `segment_log_weight`'s other terms are detached). The σt jumps at the
-    crossings are recomputed from the segments' media as walk_loop computed them."""
-    logw = rec.logw
-    for k in range(rec.n_cross + 1):         # summed linearly: replays correctly (dynamic)
-        m = rec.seg_medium[k]
-        if m >= 0:
-            sig = sigma_t_at(media, m, wp.vec3(0.0))
-            logw = logw - (sig - detach_v(sig)) * rec.seg_length[k]
+    """walk_loop's outputs (but `replayable`) from a WalkRecord, without walking: the
+    recorded values, and the σt jumps at the crossings recomputed from the segments'
+    media as walk_loop computed them (homogeneous media: σt does not depend on x)."""
     c_jump = crossing_jumps()
-    x = wp.vec3(0.0)                         # homogeneous σt does not depend on position
+    x = wp.vec3(0.0)
     for k in range(MAX_LIVE_CROSSINGS):
         if k < rec.n_cross:
             c_jump[k] = detach_v(medium_sigma(media, rec.seg_medium[k + 1], x)
                                  - medium_sigma(media, rec.seg_medium[k], x))
-    return (rec.outcome, rec.face, rec.t, rec.seg_medium[rec.n_cross], logw, rec.rng,
-            rec.c_face, c_jump, rec.n_cross)
+    return (rec.outcome, rec.face, rec.t, rec.seg_medium[rec.n_cross], rec.logw, rec.rng,
+            rec.c_face, c_jump, rec.n_cross, rec.seg_medium, rec.seg_length)
 
 
 @wp.func(inline=True)
@@ -447,8 +475,8 @@ def logged_walk(geo: Geometry, media: Media, log: WalkLog, slot: int,
         if log.walks_in[i].outcome >= 0:
             replay = 1
     if replay == 1:
-        outcome, face_out, t_out, medium, logw, rng, c_face, c_jump, n_cross = replay_walk(
-            media, log.walks_in[i])
+        (outcome, face_out, t_out, medium, logw, rng, c_face, c_jump, n_cross,
+         seg_medium, seg_length) = replay_walk(media, log.walks_in[i])
     else:
         (outcome, face_out, t_out, medium, logw, rng, c_face, c_jump, n_cross,
          seg_medium, seg_length, replayable) = walk_loop(geo, media, o, d, medium, start_face,
@@ -465,14 +493,21 @@ def logged_walk(geo: Geometry, media: Media, log: WalkLog, slot: int,
             rec.seg_medium = seg_medium
             rec.seg_length = seg_length
             log.walks_out[i] = rec
+    if log.mode == WALK_LOG_PRIMAL:
+        return outcome, face_out, t_out, medium, logw, rng
     o_d = detach_v(o)
     d_d = detach_v(d)
-    # ---------------- motion of the segment ends (see the module docstring), outside the loop
+    # ---------------- outside the loop (see the module docstring): the derivative of each
+    # homogeneous segment's -σt length, and the motion of the segment ends (all zero in value)
+    for k in range(wp.min(n_cross, WALK_SEGMENTS - 1) + 1):    # dynamic, summed linearly
+        logw = logw + segment_derivative(media, seg_medium[k], seg_length[k])
     for j in range(MAX_LIVE_CROSSINGS):
         logw = logw + boundary_log_weight(geo, c_face[j], o, d, c_jump[j])
     for k in range(MAX_LIVE_CROSSINGS, wp.min(n_cross, STUCK_CROSSINGS)):   # crossings past those
-        face_k, jump_k = nth_crossing(geo, media, o_d, d_d, medium_start, start_face, detach_f(t_max), k)
+        face_k, jump_k, medium_k, length_k = nth_crossing(geo, media, o_d, d_d, medium_start,
+                                                          start_face, detach_f(t_max), k)
         logw = logw + boundary_log_weight(geo, face_k, o, d, jump_k)
+        logw = logw + segment_derivative(media, medium_k, length_k)   # segment k, not in seg_*
     if medium >= 0:
         sig_end = detach_v(medium_sigma(media, medium, o_d + t_out * d_d))
         if outcome == WALK_SURFACE and face_out >= 0:

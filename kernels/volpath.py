@@ -21,7 +21,7 @@ from .bsdf import BSDFs, bsdf_delta_weight, bsdf_eval, bsdf_pdf, bsdf_sample
 from .camera import Camera, camera_ray
 from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
 from .geometry import Geometry, medium_after, ray_triangle, shading_normal
-from .media import (WALK_ESCAPED, WALK_MEDIUM, WALK_REACHED, Media, WalkLog, albedo_at,
+from .media import (WALK_ESCAPED, WALK_LOG_PRIMAL, WALK_MEDIUM, WALK_REACHED, Media, WalkLog, albedo_at,
                     logged_walk, sigma_t_at)
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local, to_world
@@ -346,6 +346,14 @@ def sample_start(cam: Camera, opt: Options, pixel: int, s: int):
 
 
 @wp.func
+def primal_log() -> WalkLog:
+    """The WalkLog of forward-only kernels (WALK_LOG_PRIMAL)."""
+    log = WalkLog()
+    log.mode = WALK_LOG_PRIMAL
+    return log
+
+
+@wp.func
 def radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
              o: wp.vec3, d: wp.vec3, medium: int, depth: int, o_face: int, count_direct: int,
              last_pos: wp.vec3, last_pdf: float, rng: wp.uint32):
@@ -359,7 +367,7 @@ def radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Optio
     beta = wp.vec3(1.0)
     L = wp.vec3(0.0)
     alive = int(1)
-    log = WalkLog()                                # WALK_LOG_OFF: nothing recorded
+    log = primal_log()                             # forward only: nothing recorded or differentiated
     while alive == 1:
         (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
          v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce_inlined(
