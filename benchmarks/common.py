@@ -143,12 +143,19 @@ def quiet_warp() -> None:
         wp.config.log_level = wp.LOG_WARNING
 
 
+def param_entry(scene, name: str):
+    """scene.params.entry(name): (kind, object, field). Commits before SceneParams.entry
+    (`--against 969a861`) called it `_lookup`."""
+    entry = getattr(scene.params, "entry", None) or getattr(scene.params, "_lookup")
+    return entry(name)
+
+
 def representative_params(scene) -> list[str]:
     """Every medium, BSDF and emitter parameter of the scene except poses: the set whose
     interior derivative `wr.gradient(..., boundary=False)` computes without moving geometry."""
     out = []
     for name in scene.params:
-        kind = scene.params.entry(name)[0]
+        kind = param_entry(scene, name)[0]
         if kind in ("medium", "bsdf", "emitter") and name.rsplit(".", 1)[1] not in POSE_FIELDS:
             out.append(name)
     return out

@@ -49,8 +49,8 @@ import xml.etree.ElementTree as ET
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from common import (baseline_package, commit_label, have_mitsuba, isolated, markdown_table, peak_rss_mib,
-                    quiet_warp, representative_params, scene_files, threads_label)
+from common import (baseline_package, commit_label, have_mitsuba, isolated, markdown_table, param_entry,
+                    peak_rss_mib, quiet_warp, representative_params, scene_files, threads_label)
 
 LUMINANCE = (0.212671, 0.715160, 0.072169)   # Mitsuba's linear-sRGB luminance weights
 MITSUBA_VARIANT = "llvm_ad_rgb"              # an AD variant is needed; scalar_rgb has no AD
@@ -67,7 +67,7 @@ def mitsuba_prefixes(scene, name: str) -> list[str]:
     Mitsuba names an object nested in a shape after the shape ("box.interior_medium",
     "floor.bsdf", "light.emitter") and a top-level one after its id.
     """
-    kind, obj, _ = scene.params.entry(name)
+    kind, obj, _ = param_entry(scene, name)
     owner = name.rsplit(".", 1)[0]
     out = [owner]
     for sh in scene.shapes:
