@@ -18,7 +18,7 @@ sample and as a share of the full render:
 - render kernel: the whole path (all bounces, NEE, BSDF and phase sampling and
   evaluation); what it costs beyond the first free flight and NEE is the deeper bounces
   and the BSDF and phase work;
-- gradient, forward segments: `Differentiator.trace`, the differentiable kernel run forward
+- gradient, forward segments: `Differentiator.trace`, `path_forward_kernel` run forward
   until every path has ended (docs/gradient.md);
 - gradient, adjoint segments: `Differentiator.backprop`, Warp's adjoint of the same
   launches, replaying each segment's forward code first;

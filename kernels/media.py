@@ -48,10 +48,11 @@ segment_lengths = wp.types.vector(length=5, dtype=float)   # (WALK_SEGMENTS,) we
 
 # What `walk` does with its WalkLog.
 WALK_LOG_OFF = wp.constant(0)      # walk, record nothing
-WALK_LOG_WRITE = wp.constant(1)    # walk, and write a WalkRecord to walks_out[slot]
+WALK_LOG_WRITE = wp.constant(1)    # walk, write a WalkRecord to walks_out[slot] (forward only)
 WALK_LOG_READ = wp.constant(2)     # replay walks_in[slot] instead of walking, where it has one
-WALK_LOG_PRIMAL = wp.constant(3)   # walk, record nothing, and leave out the terms that are zero
-                                   # in value and carry the derivative (forward-only kernels)
+WALK_LOG_PRIMAL = wp.constant(3)   # walk, record nothing (forward only)
+# Forward-only modes (WRITE, PRIMAL) leave out the terms after the walk's loop that are
+# zero in value and carry its derivative: the adjoint launch, in READ or OFF, has them.
 
 
 @wp.struct
@@ -493,8 +494,8 @@ def logged_walk(geo: Geometry, media: Media, log: WalkLog, slot: int,
             rec.seg_medium = seg_medium
             rec.seg_length = seg_length
             log.walks_out[i] = rec
-    if log.mode == WALK_LOG_PRIMAL:
-        return outcome, face_out, t_out, medium, logw, rng
+    if log.mode == WALK_LOG_PRIMAL or log.mode == WALK_LOG_WRITE:
+        return outcome, face_out, t_out, medium, logw, rng     # forward only: the terms below are 0
     o_d = detach_v(o)
     d_d = detach_v(d)
     # ---------------- outside the loop (see the module docstring): the derivative of each

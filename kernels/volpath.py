@@ -398,72 +398,99 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
     image[tid] = acc / float(opt.spp)
 
 
-@wp.kernel
-def path_segment_kernel(geo: Geometry, bsdfs: BSDFs, media: Media,
-                        em: Emitters, cam: Camera, opt: Options, first: int,
-                        s_in: PathStates, s_out: PathStates, pc: PixelCopies, log: WalkLog):
-    """Differentiable: GRAD_SEGMENT scattering events of `opt.paths_per_thread` camera paths
-    a thread (path i = tid * paths_per_thread + j < opt.path_count).
+def _path_segment_kernel(forward_only: bool):
+    """`path_segment_kernel` (forward_only = False) or `path_forward_kernel` (True), made
+    from one Python function: they differ only in how they run the GRAD_SEGMENT events."""
 
-    first = 1: the paths start at the camera (s_in is not read); else they go on from
-    s_in. Writes the state after the last event to s_out (alive = 0 once a path ends; its
-    L is then final). Launched forward until no path is alive, then with adjoint=True in
-    reverse order (warp_rte.differentiate), this is term (A) for paths of any depth.
-    With pc.rows > 0 each path reads its pixel's copies of the differentiated arrays
-    (PixelCopies): a derivative image in one adjoint launch a channel.
-    The forward launch records its walks in `log` (WALK_LOG_WRITE, WALKS_PER_PATH slots a
-    path) and the adjoint launch replays them (WALK_LOG_READ) instead of walking again.
-    The loop over a thread's paths is dynamic, which the adjoint replays correctly: its
-    body carries nothing from one path to the next. Several paths a thread, because each
-    thread copies the launch's structs (several KB, twice in the adjoint) before it starts.
-    """
-    for j in range(opt.paths_per_thread):
-        i = wp.tid() * opt.paths_per_thread + j
-        if i < opt.path_count:
-            log.base = i * WALKS_PER_PATH
-            if pc.rows > 0:
-                geo, bsdfs, media, em, cam = read_pixel_copies(pc, i / opt.sample_count, geo, bsdfs,
-                                                               media, em, cam)
-            if first == 1:
-                pixel = opt.pixel_begin + i / opt.sample_count
-                o, d, rng = sample_start(cam, opt, pixel, opt.sample_begin + i % opt.sample_count)
-                beta = wp.vec3(1.0)
-                L = wp.vec3(0.0)
-                medium = cam.medium
-                depth = int(0)
-                alive = int(1)
-                last_pos = detach_v(o)
-                last_pdf = float(0.0)
-                count_direct = int(1)
-                o_face = int(-1)
-            else:
-                o = s_in.o[i]
-                d = s_in.d[i]
-                beta = s_in.beta[i]
-                L = s_in.L[i]
-                medium = s_in.medium[i]
-                depth = s_in.depth[i]
-                alive = s_in.alive[i]
-                last_pos = s_in.last_pos[i]
-                last_pdf = s_in.last_pdf[i]
-                count_direct = s_in.count_direct[i]
-                o_face = s_in.o_face[i]
-                rng = s_in.rng[i]
-            for k in range(GRAD_SEGMENT):
-                if alive == 1:      # an ended path costs nothing more (structs are passed by value)
-                    (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
-                     v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-                        geo, bsdfs, media, em, opt, log,
-                        o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
-            s_out.o[i] = o
-            s_out.d[i] = d
-            s_out.beta[i] = beta
-            s_out.L[i] = L
-            s_out.medium[i] = medium
-            s_out.depth[i] = depth
-            s_out.alive[i] = alive
-            s_out.last_pos[i] = last_pos
-            s_out.last_pdf[i] = last_pdf
-            s_out.count_direct[i] = count_direct
-            s_out.o_face[i] = o_face
-            s_out.rng[i] = rng
+    def path_segment(geo: Geometry, bsdfs: BSDFs, media: Media,
+                     em: Emitters, cam: Camera, opt: Options, first: int,
+                     s_in: PathStates, s_out: PathStates, pc: PixelCopies, log: WalkLog):
+        for j in range(opt.paths_per_thread):
+            i = wp.tid() * opt.paths_per_thread + j
+            if i < opt.path_count:
+                log.base = i * WALKS_PER_PATH
+                if pc.rows > 0:
+                    geo, bsdfs, media, em, cam = read_pixel_copies(pc, i / opt.sample_count, geo, bsdfs,
+                                                                   media, em, cam)
+                if first == 1:
+                    pixel = opt.pixel_begin + i / opt.sample_count
+                    o, d, rng = sample_start(cam, opt, pixel, opt.sample_begin + i % opt.sample_count)
+                    beta = wp.vec3(1.0)
+                    L = wp.vec3(0.0)
+                    medium = cam.medium
+                    depth = int(0)
+                    alive = int(1)
+                    last_pos = detach_v(o)
+                    last_pdf = float(0.0)
+                    count_direct = int(1)
+                    o_face = int(-1)
+                else:
+                    o = s_in.o[i]
+                    d = s_in.d[i]
+                    beta = s_in.beta[i]
+                    L = s_in.L[i]
+                    medium = s_in.medium[i]
+                    depth = s_in.depth[i]
+                    alive = s_in.alive[i]
+                    last_pos = s_in.last_pos[i]
+                    last_pdf = s_in.last_pdf[i]
+                    count_direct = s_in.count_direct[i]
+                    o_face = s_in.o_face[i]
+                    rng = s_in.rng[i]
+                if wp.static(forward_only):
+                    # a dynamic loop of the inlined bounce: no struct copies, one copy of the code
+                    k = int(0)
+                    while k < GRAD_SEGMENT and alive == 1:
+                        (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
+                         v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce_inlined(
+                            geo, bsdfs, media, em, opt, log,
+                            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
+                        k = k + 1
+                else:
+                    # unrolled, which Warp's adjoint replays exactly; bounce out of line (compile time)
+                    for k in range(GRAD_SEGMENT):
+                        if alive == 1:      # an ended path costs nothing more (structs are passed by value)
+                            (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face,
+                             rng, v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
+                                geo, bsdfs, media, em, opt, log,
+                                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face,
+                                rng)
+                s_out.o[i] = o
+                s_out.d[i] = d
+                s_out.beta[i] = beta
+                s_out.L[i] = L
+                s_out.medium[i] = medium
+                s_out.depth[i] = depth
+                s_out.alive[i] = alive
+                s_out.last_pos[i] = last_pos
+                s_out.last_pdf[i] = last_pdf
+                s_out.count_direct[i] = count_direct
+                s_out.o_face[i] = o_face
+                s_out.rng[i] = rng
+
+    name = "path_forward_kernel" if forward_only else "path_segment_kernel"
+    return wp.kernel(path_segment, name=name, enable_backward=not forward_only)
+
+
+path_segment_kernel = _path_segment_kernel(False)
+path_segment_kernel.__doc__ = """Differentiable: GRAD_SEGMENT scattering events of `opt.paths_per_thread` camera paths
+a thread (path i = tid * paths_per_thread + j < opt.path_count).
+
+first = 1: the paths start at the camera (s_in is not read); else they go on from
+s_in. Writes the state after the last event to s_out (alive = 0 once a path ends; its
+L is then final). The chain of launches runs forward with `path_forward_kernel` until no
+path is alive, then this kernel with adjoint=True in reverse order (warp_rte.differentiate):
+term (A) for paths of any depth.
+With pc.rows > 0 each path reads its pixel's copies of the differentiated arrays
+(PixelCopies): a derivative image in one adjoint launch a channel.
+The forward launch records its walks in `log` (WALK_LOG_WRITE, WALKS_PER_PATH slots a
+path) and the adjoint launch replays them (WALK_LOG_READ) instead of walking again.
+The loop over a thread's paths is dynamic, which the adjoint replays correctly: its
+body carries nothing from one path to the next. Several paths a thread, because each
+thread copies the launch's structs (several KB, twice in the adjoint) before it starts.
+"""
+path_forward_kernel = _path_segment_kernel(True)
+path_forward_kernel.__doc__ = """Forward-only: the same GRAD_SEGMENT events as path_segment_kernel, with the same
+values, run by the inlined bounce in a dynamic loop (S1: 0.97 -> 0.89 us a sample against the
+differentiable kernel's forward code, which calls bounce out of line). It writes the walk
+records that the adjoint launches of path_segment_kernel replay."""

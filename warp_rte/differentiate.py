@@ -31,8 +31,8 @@ from .kernels.camera import Camera
 from .kernels.emitters import Emitters
 from .kernels.geometry import Geometry
 from .kernels.media import Media
-from .kernels.media import WALK_LOG_OFF, WALK_LOG_READ, WALK_LOG_WRITE, WalkLog, WalkRecord
-from .kernels.volpath import WALKS_PER_PATH, PathStates, PixelCopies, path_segment_kernel
+from .kernels.media import WALK_LOG_OFF, WALK_LOG_PRIMAL, WALK_LOG_READ, WALK_LOG_WRITE, WalkLog, WalkRecord
+from .kernels.volpath import WALKS_PER_PATH, PathStates, PixelCopies, path_forward_kernel, path_segment_kernel
 from .launch import default_threads, row_chunks, run_tasks
 from .render import INT32_MAX, check_film, check_finite_result, check_spp_seed, is_int, make_options
 from .scene import Scene
@@ -185,17 +185,18 @@ class _ChainArrays:
 
     def walk_logs(self, k: int, n: int) -> tuple[WalkLog, WalkLog]:
         """(the forward launch's, the adjoint launch's) WalkLog of launch k of a chain of
-        n paths: one record array, written by the one and read by the other; both
-        WALK_LOG_OFF past the chain's WALK_LOG_BYTES."""
+        n paths: one record array, written by the one and read by the other; past the
+        chain's WALK_LOG_BYTES, no records (WALK_LOG_PRIMAL, WALK_LOG_OFF)."""
         if (k, n) not in self._walk_logs:
             slots = n * WALKS_PER_PATH
             record = (k + 1) * slots * wp.types.type_size_in_bytes(WalkRecord) <= WALK_LOG_BYTES
             walks = wp.empty(slots if record else 0, dtype=WalkRecord, device=self.device)
             empty = wp.empty(0, dtype=WalkRecord, device=self.device)
             logs = []
-            for mode, out, inp in ((WALK_LOG_WRITE, walks, empty), (WALK_LOG_READ, empty, walks)):
+            for mode, out, inp in ((WALK_LOG_WRITE if record else WALK_LOG_PRIMAL, walks, empty),
+                                   (WALK_LOG_READ if record else WALK_LOG_OFF, empty, walks)):
                 log = WalkLog()
-                log.mode = mode if record else WALK_LOG_OFF
+                log.mode = mode
                 log.base = 0
                 log.walks_out = out
                 log.walks_in = inp
@@ -306,7 +307,8 @@ class Differentiator:
             # struct adjoints go to the .grad of the structs' own arrays (see _struct_view)
             log = buf.chain.walk_logs(k, n)[1 if adjoint else 0]
             args = [g, b, m, e, c, opt, int(k == 0), s_in, buf.chain.states(k + 1, n), buf.copies, log]
-            cmd = wp.launch(path_segment_kernel, dim=_threads(opt), device=self.device, inputs=args,
+            kernel = path_segment_kernel if adjoint else path_forward_kernel   # same values
+            cmd = wp.launch(kernel, dim=_threads(opt), device=self.device, inputs=args,
                             adj_inputs=args if adjoint else [], adjoint=adjoint, record_cmd=True)
             buf.launches[key] = cmd
         else:
