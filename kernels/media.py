@@ -318,7 +318,7 @@ def walk_loop(geo: Geometry, media: Media,
         t_end = t_hit           # detached end of this segment
         if face < 0 and sampled == 1:
             t_end = 1.0e30
-        length = float(0.0)     # the weighted length of a homogeneous segment
+        length = float(-1.0)    # the weighted length of a homogeneous segment; -1: not one
         if medium >= 0:
             if media.type[medium] == MEDIUM_HOMOGENEOUS:
                 # detached: the derivative of -σt length is added after the loop (logged_walk)
@@ -361,9 +361,13 @@ def walk_loop(geo: Geometry, media: Media,
                             else:
                                 # null collision: weight (μ - σt(π)) / (μ (1 - P_real))
                                 logw = logw + log3((wp.vec3(mu) - sig) / (mu * (1.0 - p_real)))
-        seg = wp.min(n_cross, WALK_SEGMENTS - 1)     # the last slot holds the last segment
-        seg_medium[seg] = medium
-        seg_length[seg] = length
+        # the segment's medium and weighted length (slots start at -1, 0): the last slot holds
+        # the last segment, so there any segment writes; elsewhere only homogeneous ones (a
+        # write in every tracking walk cost its adjoint 10 %, measured on a density grid)
+        seg = wp.min(n_cross, WALK_SEGMENTS - 1)
+        if length >= 0.0 or seg == WALK_SEGMENTS - 1:
+            seg_medium[seg] = medium
+            seg_length[seg] = wp.max(length, 0.0)
         if outcome < 0:
             if face < 0:
                 outcome = wp.where(sampled == 1, WALK_ESCAPED, WALK_REACHED)
