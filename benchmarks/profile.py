@@ -43,7 +43,8 @@ import warp as wp  # noqa: E402
 from warp_rte.kernels.camera import Camera  # noqa: E402
 from warp_rte.kernels.emitters import Emitters, sample_emitter  # noqa: E402
 from warp_rte.kernels.geometry import Geometry, find_face, ray_triangle, shading_normal  # noqa: E402
-from warp_rte.kernels.media import Media, WalkLog, walk  # noqa: E402
+from warp_rte.kernels.media import Media  # noqa: E402
+from warp_rte.kernels.walk import WalkLog, walk  # noqa: E402
 from warp_rte.kernels.volpath import Options, render_kernel, sample_start, transmittance  # noqa: E402
 
 

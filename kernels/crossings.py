@@ -15,10 +15,12 @@ from .constants import MEDIUM_HOMOGENEOUS
 from .emitters import Emitters
 from .geometry import Geometry, find_face, medium_after, ray_triangle
 from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex, Segment, face_moves, segment_hit_tangent
-from .media import STUCK_CROSSINGS, Media, albedo_at, mean3, sigma_t_at
+from .media import Media, albedo_at, mean3, sigma_t_at
+from .walk import STUCK_CROSSINGS
 from .phase import phase_eval, phase_sample
 from .tangents import finite3, hit_adjoint
-from .volpath import Options, medium_nee, primal_log, radiance
+from .medium_nee import medium_nee, no_span
+from .volpath import Options, primal_log, radiance
 
 
 @wp.func
@@ -28,7 +30,7 @@ def lins_estimate(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
     phase-sampled side path, exactly as `bounce` scatters at a medium vertex at `depth`."""
     ptype = media.phase_type[medium]
     g = media.g[medium]
-    L, rng = medium_nee(geo, media, em, primal_log(), 0, x, wi_view, medium, rng)
+    L, rng = medium_nee(geo, media, em, primal_log(), 0, x, wi_view, medium, no_span(), 0.0, rng)
     u = wp.vec2(wp.randf(rng), wp.randf(rng))
     wo = phase_sample(ptype, g, wi_view, u)
     pdf = phase_eval(ptype, g, wi_view, wo)

@@ -82,54 +82,82 @@ def area_emitter_pdf(geo: Geometry, em: Emitters, e: int, face: int, x_prev: wp.
 
 
 @wp.func(inline=True)
+def sample_light_point(geo: Geometry, em: Emitters, rng: wp.uint32):
+    """The first half of `sample_emitter`: an emitter, chosen uniformly, and a point on it,
+    none of which depends on the receiving point (so equiangular sampling can aim at the
+    point before it picks the receiver, kernels/medium_nee.py).
+
+    Returns (e (-1: no emitters), k (area: the face's index in tri_face, else -1), u (area:
+    the point's barycentrics; environment: the uniform numbers of its direction), y (the
+    live point: area, point and spot emitters), rng).
+    """
+    e = int(-1)
+    k = int(-1)
+    u = wp.vec2(0.0)
+    y = wp.vec3(0.0)
+    if em.count > 0:
+        e = wp.min(int(wp.randf(rng) * float(em.count)), em.count - 1)
+        u = wp.vec2(wp.randf(rng), wp.randf(rng))
+        y = em.position[e]
+        if em.type[e] == EMITTER_AREA:
+            k = sample_face(em, e, wp.randf(rng))
+            u = square_to_uniform_triangle(u)
+            y = face_point(geo, em.tri_face[k], u[0], u[1])
+    return e, k, u, y, rng
+
+
+@wp.func(inline=True)
+def light_from(geo: Geometry, em: Emitters, e: int, k: int, u: wp.vec2, y: wp.vec3, x: wp.vec3):
+    """The second half of `sample_emitter`: the light point (e, k, u, y) of
+    `sample_light_point` seen from x. Returns sample_emitter's (wi, dist, weight, pdf)."""
+    wi = wp.vec3(0.0, 0.0, 1.0)
+    dist = float(1.0e30)
+    weight = wp.vec3(0.0)
+    pdf = float(0.0)
+    if e >= 0:
+        p_select = 1.0 / float(em.count)
+        kind = em.type[e]
+        if kind == EMITTER_AREA:
+            face = em.tri_face[k]
+            n = shading_normal(geo, face, u[0], u[1])
+            v = y - x
+            dist = wp.length(v)
+            wi = v / dist
+            cos_y = -wp.dot(n, wi)
+            if cos_y > 0.0:
+                # area-measure sample on the live triangle: the Jacobian of the barycentric
+                # parameterisation is area(π) / area_detached (1 in the primal)
+                area_d = detach_f(face_area(geo, face))
+                jac = face_area(geo, face) / area_d
+                p_area_d = p_select * face_probability(em, k, e) / area_d
+                weight = em.radiance[e] * (cos_y * jac / (dist * dist * p_area_d))
+                pdf = area_emitter_pdf(geo, em, e, face, x, y, n)
+        elif kind == EMITTER_CONSTANT:
+            wi = square_to_uniform_sphere(u)
+            pdf = p_select * INV_FOUR_PI
+            weight = em.radiance[e] / pdf
+        else:
+            v = y - x
+            dist = wp.length(v)
+            wi = v / dist
+            weight = em.radiance[e] / (dist * dist * p_select)
+            if kind == EMITTER_SPOT:
+                w_local = wp.transpose(em.frame[e]) * (-wi)
+                weight = weight * spot_falloff(em, e, w_local)
+    return wi, dist, weight, pdf
+
+
+@wp.func(inline=True)
 def sample_emitter(geo: Geometry, em: Emitters, x: wp.vec3, rng: wp.uint32):
-    """Next-event estimation from the point x (live).
+    """Next-event estimation from the point x (live): `sample_light_point`, then `light_from`.
 
     Returns (wi: unit direction from x to the emitter (live), dist: distance (live; 1e30
     for the environment), weight: Le · G / p as RGB (live; the receiving cosine and the
     BSDF or phase function are the caller's), pdf: solid-angle pdf, for MIS only (live, as
     `area_emitter_pdf`; 0 for delta lights), rng).
     """
-    wi = wp.vec3(0.0, 0.0, 1.0)
-    dist = float(1.0e30)
-    weight = wp.vec3(0.0)
-    pdf = float(0.0)
-    if em.count == 0:
-        return wi, dist, weight, pdf, rng
-    e = wp.min(int(wp.randf(rng) * float(em.count)), em.count - 1)
-    p_select = 1.0 / float(em.count)
-    kind = em.type[e]
-    u = wp.vec2(wp.randf(rng), wp.randf(rng))
-    if kind == EMITTER_AREA:
-        k = sample_face(em, e, wp.randf(rng))
-        face = em.tri_face[k]
-        bc = square_to_uniform_triangle(u)
-        y = face_point(geo, face, bc[0], bc[1])
-        n = shading_normal(geo, face, bc[0], bc[1])
-        v = y - x
-        dist = wp.length(v)
-        wi = v / dist
-        cos_y = -wp.dot(n, wi)
-        if cos_y > 0.0:
-            # area-measure sample on the live triangle: the Jacobian of the barycentric
-            # parameterisation is area(π) / area_detached (1 in the primal)
-            area_d = detach_f(face_area(geo, face))
-            jac = face_area(geo, face) / area_d
-            p_area_d = p_select * face_probability(em, k, e) / area_d
-            weight = em.radiance[e] * (cos_y * jac / (dist * dist * p_area_d))
-            pdf = area_emitter_pdf(geo, em, e, face, x, y, n)
-    elif kind == EMITTER_CONSTANT:
-        wi = square_to_uniform_sphere(u)
-        pdf = p_select * INV_FOUR_PI
-        weight = em.radiance[e] / pdf
-    else:
-        v = em.position[e] - x
-        dist = wp.length(v)
-        wi = v / dist
-        weight = em.radiance[e] / (dist * dist * p_select)
-        if kind == EMITTER_SPOT:
-            w_local = wp.transpose(em.frame[e]) * (-wi)
-            weight = weight * spot_falloff(em, e, w_local)
+    e, k, u, y, rng = sample_light_point(geo, em, rng)
+    wi, dist, weight, pdf = light_from(geo, em, e, k, u, y, x)
     return wi, dist, weight, pdf, rng
 
 

@@ -21,7 +21,8 @@ import warp as wp
 from .linear import MODE_FORWARD, Linear, MovingVertex, Segment
 from .emitters import Emitters
 from .geometry import Geometry
-from .media import WALK_REACHED, Media, albedo_at, sigma_t_at, walk
+from .media import Media, albedo_at, sigma_t_at
+from .walk import WALK_REACHED, walk
 from .phase import phase_eval
 from .shadows import Shadows, point_light_value, shadow_row, side_transmittance, wedge_adjoint, wedge_tangent
 from .tangents import finite3

@@ -42,7 +42,8 @@ from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC, BSDF_NULL, EMITTER_SPOT
 from .emitters import Emitters, spot_falloff
 from .geometry import Geometry, face_normal, find_face, medium_after, ray_triangle, shading_normal
 from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
-from .media import STUCK_CROSSINGS, WALK_REACHED, Media, walk
+from .media import Media
+from .walk import STUCK_CROSSINGS, WALK_REACHED, walk
 from .sampling import cdf_index, coordinate_system, to_local
 from .tangents import camera_ray_adjoint, camera_ray_tangent, finite3, hit_adjoint, hit_tangent, project
 from .vertex_edges import edge_vertex, scatter_value

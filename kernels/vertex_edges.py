@@ -24,7 +24,8 @@ from .edges import ArcMixture, Cones, Edges, EdgeView, arc_mixture, arc_point, e
 from .emitters import Emitters, area_emitter_pdf, environment_pdf
 from .geometry import Geometry, face_normal, medium_after, ray_triangle, shading_normal
 from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
-from .media import WALK_REACHED, WALK_SURFACE, Media, walk
+from .media import Media
+from .walk import WALK_REACHED, WALK_SURFACE, walk
 from .phase import phase_eval
 from .sampling import coordinate_system, power_heuristic, to_local
 from .tangents import edge_point_adjoint, edge_point_flow, finite3, light_flow, light_flow_adjoint

@@ -21,8 +21,9 @@ from .bsdf import BSDFs, bsdf_delta_weight, bsdf_eval, bsdf_pdf, bsdf_sample
 from .camera import Camera, camera_ray
 from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
 from .geometry import Geometry, medium_after, ray_triangle, shading_normal
-from .media import (WALK_ESCAPED, WALK_LOG_PRIMAL, WALK_MEDIUM, WALK_REACHED, Media, WalkLog, albedo_at,
-                    logged_walk, sigma_t_at)
+from .media import Media, albedo_at, sigma_t_at
+from .walk import WALK_ESCAPED, WALK_LOG_PRIMAL, WALK_MEDIUM, WalkLog, logged_walk
+from .medium_nee import equiangular_nee, equiangular_span, medium_nee, transmittance
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local, to_world
 
@@ -36,9 +37,10 @@ VERTEX_ESCAPED = wp.constant(3)   # no vertex: the free flight left the scene
 # launches; 4 and 8 ran about as fast, and 4 compiles faster (docs/gradient.md).
 GRAD_SEGMENT = 4
 wp.set_module_options({"max_unroll": GRAD_SEGMENT})
-# Walks one scattering event makes (free flight, next-event transmittance), and so the
-# WalkRecord slots of one path in one differentiable launch.
-WALKS_PER_PATH = wp.constant(2 * GRAD_SEGMENT)
+# Walks one scattering event makes (free flight, next-event transmittance, the equiangular
+# sample's transmittance), and so the WalkRecord slots of one path in one differentiable launch.
+WALKS_PER_EVENT = wp.constant(3)
+WALKS_PER_PATH = wp.constant(3 * GRAD_SEGMENT)
 
 
 @wp.struct
@@ -46,6 +48,7 @@ class Options:
     max_depth: int          # Mitsuba's max_depth; -1 is given as a large number
     rr_depth: int
     hide_emitters: int
+    equiangular: int        # 1: equiangular sampling of NEE in homogeneous media (kernels/medium_nee.py)
     seed: int
     spp: int                # samples per pixel in all (each sample weighs 1 / spp)
     pixel_begin: int        # first pixel (row-major) of this launch
@@ -143,38 +146,6 @@ def read_pixel_copies(pc: PixelCopies, r: int, geo: Geometry, bsdfs: BSDFs, medi
     return geo, bsdfs, media, em, cam
 
 
-@wp.func(inline=True)
-def transmittance(geo: Geometry, media: Media, log: WalkLog, slot: int, x: wp.vec3, w: wp.vec3,
-                  dist: float, medium: int, x_face: int, rng: wp.uint32):
-    """Transmittance from x (on triangle x_face, or -1) along w over `dist`, through null
-    interfaces, recorded in `log` at `slot` (logged_walk): (T (RGB), rng)."""
-    outcome, face, t, m, logw, rng = logged_walk(geo, media, log, slot, x, w, medium, x_face,
-                                                 dist * (1.0 - 1.0e-5), 0, rng)
-    T = wp.vec3(0.0)
-    if outcome == WALK_REACHED:
-        T = wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
-    return T, rng
-
-
-@wp.func(inline=True)
-def medium_nee(geo: Geometry, media: Media, em: Emitters, log: WalkLog, slot: int, x: wp.vec3,
-               wi_view: wp.vec3, medium: int, rng: wp.uint32):
-    """Next-event estimation at a medium vertex x: fp · Le G / p · T · w_mis (RGB, the
-    throughput's to multiply; 0 where the medium does not sample emitters). The MIS weight
-    is live, as pdf_l (kernels/emitters.py)."""
-    out = wp.vec3(0.0)
-    if media.sample_emitters[medium] == 1:
-        wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
-        if le_w[0] + le_w[1] + le_w[2] > 0.0:
-            T, rng = transmittance(geo, media, log, slot, x, wl, dist, medium, -1, rng)
-            fp = phase_eval(media.phase_type[medium], media.g[medium], wi_view, wl)
-            mis = float(1.0)
-            if pdf_l > 0.0:
-                mis = power_heuristic(pdf_l, fp)
-            out = wp.cw_mul(T, le_w) * (fp * mis)
-    return out, rng
-
-
 @wp.func
 def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
            em: Emitters, opt: Options, log: WalkLog,
@@ -195,8 +166,9 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
     at a medium vertex), the medium the ray arrived through, the face (-1 in a medium), and
     the depth before this event. The vertex is reported even when the path ends at it.
     Callers call it for live paths only (alive = 1): every caller tests `alive` first.
-    The event's free flight and its next-event walk are slots 2 (depth mod GRAD_SEGMENT)
-    and that + 1 of `log` (logged_walk): distinct for the GRAD_SEGMENT events of a launch.
+    The event's free flight, its next-event walk and its equiangular sample's walk are
+    slots 3 (depth mod GRAD_SEGMENT) + 0, 1, 2 of `log` (logged_walk): distinct for the
+    GRAD_SEGMENT events of a launch.
     """
     # ---------------- Russian roulette (Mitsuba: q = min(max β, 0.95) past rr_depth)
     if depth > opt.rr_depth:
@@ -212,9 +184,14 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
                VERTEX_NONE, o, beta, medium, -1, depth
 
     # ---------------- free flight to the next event (through null interfaces)
-    slot = 2 * (depth % GRAD_SEGMENT)            # this event's walks in `log`: slot, slot + 1
-    outcome, face, t_d, medium, logw, rng = logged_walk(geo, media, log, slot, o, d, medium, o_face,
-                                                        1.0e30, 1, rng)
+    slot = WALKS_PER_EVENT * (depth % GRAD_SEGMENT)      # this event's walks in `log`: slot + 0, 1, 2
+    outcome, face, t_d, medium, logw, span, rng = logged_walk(geo, media, log, slot, o, d, medium, o_face,
+                                                              1.0e30, 1, rng)
+    # ---------------- equiangular sample of the direct light in the flight's first medium segment
+    span = equiangular_span(media, wp.where(depth + 1 < opt.max_depth, opt.equiangular, 0), span)
+    if span.medium >= 0:
+        ea, rng = equiangular_nee(geo, media, em, log, slot + 2, o, d, span, rng)
+        L = L + wp.cw_mul(beta, ea)
     beta = wp.cw_mul(beta, wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2])))
     wi_view = -d                                   # toward the previous vertex
     show = 1
@@ -246,7 +223,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
         g = media.g[medium]
         g_d = detach_f(g)
         ptype = media.phase_type[medium]
-        nee, rng = medium_nee(geo, media, em, log, slot + 1, x, wi_view, medium, rng)
+        nee, rng = medium_nee(geo, media, em, log, slot + 1, x, wi_view, medium, span, t_d, rng)
         L = L + wp.cw_mul(beta, nee)
         # ---------------- phase sampling: weight fp(π) / fp_detached
         u = wp.vec2(wp.randf(rng), wp.randf(rng))

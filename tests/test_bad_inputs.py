@@ -7,7 +7,7 @@ gave silently wrong results or lost data, and each has a case here:
 - counts past 32 bits wrapped (spp = 2^32 + 1 rendered the spp = 1 image, max_depth = 2^32
   rendered black);
 - σt = 1e9 gave NaN pixels, because the "zero in value" moving-end terms of the medium walk
-  were a rounding residue times σt (kernels/media.py, `moving_end`);
+  were a rounding residue times σt (kernels/walk.py, `moving_end`);
 - two optimisations into one folder shared `checkpoint.json.tmp`, a rerun overwrote an
   interrupted checkpoint, and history.json was written in place;
 - a corrupt kernel cache entry was a dead end;

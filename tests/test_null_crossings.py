@@ -3,7 +3,7 @@ differentiated.
 
 The walk records the first MAX_LIVE_CROSSINGS crossings of a ray and adds the motion of
 their faces after its loop; crossings past those are found again, one by one, by
-`kernels/media.py:nth_crossing`. Before, their motion was dropped.
+`kernels/walk.py:nth_crossing`. Before, their motion was dropped.
 
 The scene: eight nested cubes of homogeneous fog, denser inwards, under a constant sky.
 A camera inside the innermost cube sees the sky through all eight (eight crossings a
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import warp_rte as wr
-from warp_rte.kernels.media import MAX_LIVE_CROSSINGS
+from warp_rte.kernels.walk import MAX_LIVE_CROSSINGS
 
 RES = 24
 N_BOXES = 8

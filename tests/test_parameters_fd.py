@@ -139,9 +139,10 @@ def metal_scene() -> dict:
 
 
 def fd_check(spec: dict, name: str, h: float, direction=None, spp: int = 16, seeds: int = 8,
-             weights: np.ndarray | None = None) -> None:
+             weights: np.ndarray | None = None, boundary: bool = False) -> None:
     """weights: (RES, RES) pixel weights of the loss Σ w I (default 1); a ramp makes a
-    sideways motion, which leaves the plain image sum unchanged, visible."""
+    sideways motion, which leaves the plain image sum unchanged, visible. boundary: add the
+    boundary terms (a moving medium interface, whose term (C) the interior leaves out)."""
     scene = wr.load_dict(spec)
     v0 = scene.params[name]
     u = np.ones(np.shape(v0)) if direction is None else np.asarray(direction, np.float64)
@@ -158,7 +159,7 @@ def fd_check(spec: dict, name: str, h: float, direction=None, spp: int = 16, see
 
     diffs, grads = [], []
     for s in range(seeds):
-        g = wr.gradient(scene, adj, [name], spp=spp, seed=s, boundary=False)[name]
+        g = wr.gradient(scene, adj, [name], spp=spp, seed=s, boundary=boundary)[name]
         g_dir = float(np.sum(np.asarray(g) * u))
         assert np.isfinite(g_dir)
         fd = (4.0 * central(h / 2, s) - central(h, s)) / 3.0

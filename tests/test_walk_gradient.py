@@ -1,7 +1,7 @@
 """The derivative of transmittance through index-matched media with respect to the ray and
 the interface's vertices, against the closed form.
 
-This guards a Warp trap (kernels/media.py): code after a dynamic loop, in the same function,
+This guards a Warp trap (kernels/walk.py): code after a dynamic loop, in the same function,
 sees the loop's variables at their initial values in the adjoint, so distances to crossed
 faces computed there had no derivative at all (∂T/∂origin came out exactly 0).
 """
@@ -10,8 +10,9 @@ import warp as wp
 
 import warp_rte as wr
 from warp_rte.kernels.geometry import Geometry
-from warp_rte.kernels.media import Media, WalkLog
-from warp_rte.kernels.volpath import transmittance
+from warp_rte.kernels.media import Media
+from warp_rte.kernels.walk import WalkLog
+from warp_rte.kernels.medium_nee import transmittance
 from warp_rte.upload import DeviceScene
 
 SIGMA = 1.0

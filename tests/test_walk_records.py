@@ -1,4 +1,4 @@
-"""Recorded walks (kernels/media.py, `WalkRecord`; docs/gradient.md, "Recorded walks").
+"""Recorded walks (kernels/walk.py, `WalkRecord`; docs/gradient.md, "Recorded walks").
 
 The forward launches of term (A) record every homogeneous walk, and the adjoint launches
 replay the records instead of walking again. The replay must give the gradient that
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import warp_rte as wr
 from warp_rte import differentiate
-from warp_rte.kernels.media import MAX_LIVE_CROSSINGS
+from warp_rte.kernels.walk import MAX_LIVE_CROSSINGS
 
 from test_null_crossings import nested_boxes
 from test_parameters_fd import grid_scene

@@ -31,7 +31,7 @@ from .kernels.camera import Camera
 from .kernels.emitters import Emitters
 from .kernels.geometry import Geometry
 from .kernels.media import Media
-from .kernels.media import WALK_LOG_OFF, WALK_LOG_PRIMAL, WALK_LOG_READ, WALK_LOG_WRITE, WalkLog, WalkRecord
+from .kernels.walk import WALK_LOG_OFF, WALK_LOG_PRIMAL, WALK_LOG_READ, WALK_LOG_WRITE, WalkLog, WalkRecord
 from .kernels.volpath import WALKS_PER_PATH, PathStates, PixelCopies, path_forward_kernel, path_segment_kernel
 from .launch import default_threads, row_chunks, run_tasks
 from .render import INT32_MAX, check_film, check_finite_result, check_spp_seed, is_int, make_options
@@ -45,7 +45,7 @@ from .upload import DeviceScene
 SAMPLES_PER_LAUNCH = 4096
 # Paths one thread of the path kernel follows (path_segment_kernel says why).
 PATHS_PER_THREAD = 64
-# Memory one worker's chain may spend on walk records (kernels/media.py, WalkRecord): the
+# Memory one worker's chain may spend on walk records (kernels/walk.py, WalkRecord): the
 # launches of a chain past it walk again in their adjoint instead of replaying the record.
 # 4096 paths take 2.9 MB a launch, so 23 launches (92 scattering events) are recorded.
 WALK_LOG_BYTES = 64 << 20

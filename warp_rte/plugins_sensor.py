@@ -92,7 +92,8 @@ def build_sampler(builder: Builder, p: Props, ident: str, type: str) -> int:
 def build_integrator(builder: Builder, p: Props, ident: str, type: str) -> Integrator:
     it = Integrator(type=type, max_depth=p.get("max_depth", -1, to_int),
                     rr_depth=p.get("rr_depth", 5, to_int),
-                    hide_emitters=p.get("hide_emitters", False, to_bool))
+                    hide_emitters=p.get("hide_emitters", False, to_bool),
+                    equiangular=p.get("equiangular", False, to_bool))
     p.checked("max_depth", check_range, f"{ident}.max_depth", it.max_depth, lo=-1, hi=INT32_MAX)
     p.checked("rr_depth", check_range, f"{ident}.rr_depth", it.rr_depth, lo=1, hi=INT32_MAX)
     return it

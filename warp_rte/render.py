@@ -37,6 +37,9 @@ def make_options(scene: Scene, spp: int, seed: int, pixel_begin: int,
     opt.max_depth = UNLIMITED_DEPTH if integ.max_depth < 0 else int(integ.max_depth)
     opt.rr_depth = int(integ.rr_depth)
     opt.hide_emitters = int(integ.hide_emitters)
+    if not isinstance(integ.equiangular, (bool, np.bool_)):
+        raise ValueError(f"scene.integrator.equiangular must be True or False, got {integ.equiangular!r}")
+    opt.equiangular = int(integ.equiangular)
     opt.seed = int(seed)
     opt.spp = int(spp)
     opt.pixel_begin = int(pixel_begin)

@@ -123,6 +123,9 @@ class Integrator:
     max_depth: int = -1              # Mitsuba's meaning; -1 is unlimited
     rr_depth: int = 5
     hide_emitters: bool = False
+    # warp-rte's own: equiangular sampling of next-event estimation in homogeneous media,
+    # MIS-combined with free flight (kernels/medium_nee.py, docs/equiangular.md)
+    equiangular: bool = False
 
 
 # --------------------------------------------------------------------------- validation

@@ -50,7 +50,7 @@ def check_media_resolvable(scene: Scene) -> None:
     """Refuse media so dense that their mean free path is below MIN_FREE_PATH_SPACINGS
     float32 spacings of the scene's coordinates: distances sampled there round onto the
     medium's boundary, and the image comes out biased (then, before the fix of
-    `kernels/media.py:moving_end`, NaN). For a grid the bound applies to the majorant,
+    `kernels/walk.py:moving_end`, NaN). For a grid the bound applies to the majorant,
     which also bounds delta tracking's steps a ray."""
     reach = max([float(np.max(np.abs(sh.vertex_positions))) + float(np.max(np.abs(sh.translate)))
                  for sh in scene.shapes if len(sh.vertex_positions)] +
