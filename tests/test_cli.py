@@ -94,6 +94,16 @@ def test_render_defaults_to_the_scene_spp(fake, scene_file, tmp_path, capsys):
     assert "at 7 spp" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("command", [["render"], ["derivative", "--param", "fog.sigma_t"]])
+def test_equiangular_flag(fake, scene_file, tmp_path, command):
+    """--equiangular switches the loaded scene's integrator to equiangular sampling; without
+    it the scene's own setting (here the default, off) stays."""
+    for flag, expected in (([], False), (["--equiangular"], True)):
+        assert main([command[0], str(scene_file), *command[1:], "-o", str(tmp_path / "r.exr"), *flag]) == 0
+        (scene, *_), _ = fake.last("render" if command[0] == "render" else "derivative_image")
+        assert scene.integrator.equiangular is expected
+
+
 # --------------------------------------------------------------------------- derivative
 def test_derivative_writes_exr_and_diverging_png(fake, scene_file, tmp_path, capsys):
     out = tmp_path / "d.exr"

@@ -14,6 +14,8 @@ What is compared:
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from test_parameters_fd import RES, camera, fd_check, fog_scene
@@ -175,3 +177,15 @@ def test_equiangular_must_be_a_boolean():
     scene.integrator.equiangular = "yes"
     with pytest.raises(ValueError, match="equiangular must be True or False"):
         wr.render(scene, spp=1)
+
+
+def test_equiangular_is_an_integrator_property(tmp_path):
+    """<boolean name="equiangular"> on the integrator of an XML scene; off by default."""
+    xml = (Path(__file__).resolve().parent.parent / "examples" / "scenes" / "fog_lamp.xml").read_text()
+    on = xml.replace('<integer name="max_depth" value="8"/>',
+                     '<integer name="max_depth" value="8"/><boolean name="equiangular" value="true"/>')
+    assert on != xml
+    (tmp_path / "off.xml").write_text(xml)
+    (tmp_path / "on.xml").write_text(on)
+    assert wr.load_file(str(tmp_path / "off.xml")).integrator.equiangular is False
+    assert wr.load_file(str(tmp_path / "on.xml")).integrator.equiangular is True

@@ -77,7 +77,10 @@ def _load(args: argparse.Namespace) -> Scene:
     path = Path(args.scene)
     if not path.is_file():
         raise UsageError(f"{path}: no such scene file")
-    return wr.load_file(str(path), **defaults)
+    scene = wr.load_file(str(path), **defaults)
+    if args.equiangular:
+        scene.integrator.equiangular = True
+    return scene
 
 
 def _outputs(out: str) -> tuple[Path, Path]:
@@ -179,6 +182,9 @@ def _build_parser() -> argparse.ArgumentParser:
     common.add_argument("--sensor", default=None, help="sensor id (default: the first sensor)")
     common.add_argument("--threads", type=_positive_int, default=None,
                         help="CPU threads (default: the renderer's choice)")
+    common.add_argument("--equiangular", action="store_true",
+                        help="equiangular sampling of light in homogeneous media, combined with free flight "
+                             "by MIS (docs/equiangular.md); the integrator property 'equiangular' does the same")
 
     parser = argparse.ArgumentParser(prog="warp-rte", description="Differentiable volumetric rendering on NVIDIA Warp.")
     parser.add_argument("--version", action="version", version=f"warp-rte {_package_version()}")
