@@ -1,12 +1,17 @@
 """Derivative-image cost of warp-rte, in renders of the same scene at the same spp.
 
     python benchmarks/derivative_image.py [FOLDER] [--spp 16] [--repeat 2] [--threads T] [--against REV]
+                                          [--param FIELD]
 
 Scenes: every `*.xml` in FOLDER (default `tests/data/refs`), then the bundled
 `examples/scenes/fog_spot.xml`, each at its own resolution with seed 0 and
 `boundary=False`. The parameter is the scene's first medium σt (RGB direction (1, 1, 1)),
 else its first BSDF reflectance: a parameter of term (A) alone, so the number is the
-interior estimator's (the boundary terms run in forward mode, once, either way).
+interior estimator's (the boundary terms run in forward mode, once, either way). Both are
+RGB coefficients, which take one adjoint chain for the three channels
+(`warp_rte.derivative_images.channel_separable`); `--param scale` (or `g`, ...) times the
+first parameter of that field instead, a scalar taking three chains. Scenes without it
+are skipped.
 
 Per scene, in a fresh process: a warm-up render and derivative image at 1 spp (they compile
 and load the kernels), then the best of `--repeat` timed `wr.render` and the best of
@@ -30,24 +35,28 @@ from common import (baseline_package, commit_label, isolated, markdown_table, pe
                     scene_files, threads_label)
 
 
-def pick_param(scene) -> str:
-    """The first medium's sigma_t, else the first BSDF's reflectance."""
+def pick_param(scene, field: str | None) -> str | None:
+    """The first parameter named <id>.<field>; by default the first medium's sigma_t, else the
+    first BSDF's reflectance. None where the scene has none."""
     names = list(scene.params)
-    for suffix in (".sigma_t", ".reflectance"):
+    for suffix in ((f".{field}",) if field else (".sigma_t", ".reflectance")):
         for n in names:
             if n.endswith(suffix):
                 return n
-    raise SystemExit("the scene has neither a medium sigma_t nor a BSDF reflectance")
+    return None
 
 
-def bench(xml: str, spp: int, repeat: int, threads: int | None) -> dict:
-    """Best render and best derivative-image time (wall, CPU) on one scene, in this process."""
+def bench(xml: str, spp: int, repeat: int, threads: int | None, field: str | None) -> dict | None:
+    """Best render and best derivative-image time (wall, CPU) on one scene, in this process
+    (None: the scene has no such parameter)."""
     import numpy as np
     import warp_rte as wr
 
     quiet_warp()
     scene = wr.load_file(xml)
-    name = pick_param(scene)
+    name = pick_param(scene, field)
+    if name is None:
+        return None
     direction = np.ones(np.shape(scene.params[name]))
     img = wr.render(scene, spp=1, seed=0, threads=1)          # one thread loads the modules
     wr.derivative_image(scene, name, direction=direction, spp=1, boundary=False, threads=threads)
@@ -76,19 +85,24 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
     p.add_argument("--against", metavar="REV", default=None,
                    help="also time warp-rte at this git commit, in the same run")
+    p.add_argument("--param", metavar="FIELD", default=None,
+                   help="time the first parameter <id>.FIELD (default: sigma_t, else reflectance)")
     args = p.parse_args()
 
     old_pkg = baseline_package(args.against) if args.against else None
     rows = []
     for xml in scene_files(args.folder):
         print(f"{xml.name}: warp-rte ...", file=sys.stderr, flush=True)
-        r = isolated(bench, str(xml), args.spp, args.repeat, args.threads)
+        r = isolated(bench, str(xml), args.spp, args.repeat, args.threads, args.param)
+        if r is None:
+            print(f"{xml.name}: no parameter <id>.{args.param}, skipped", file=sys.stderr)
+            continue
         (rw, rc), (dw, dc) = r["render"], r["dimg"]
         row = [xml.stem, r["name"], str(r["pixels"]), str(args.spp), f"{rw:.3f} ({rc:.2f})",
                f"{dw:.3f} ({dc:.2f})", f"{dw / rw:.1f} ({dc / rc:.1f})", f"{r['rss']:.0f}"]
         if old_pkg is not None:
             print(f"{xml.name}: warp-rte at {args.against} ...", file=sys.stderr, flush=True)
-            old = isolated(bench, str(xml), args.spp, args.repeat, args.threads, package=old_pkg)
+            old = isolated(bench, str(xml), args.spp, args.repeat, args.threads, args.param, package=old_pkg)
             (ow, oc) = old["dimg"]
             row += [f"{ow:.3f} ({oc:.2f})", f"{ow / dw:.2f} ({oc / dc:.2f})"]
         rows.append(row)

@@ -90,6 +90,49 @@ def test_gradient_equals_adjoint_weighted_derivative_image(xml, name):
     assert np.isclose(g_dir, float(np.sum(adj * d)), rtol=1e-4, atol=1e-6), name
 
 
+@pytest.mark.parametrize("xml,name,separable", [
+    (REFS / "S2.xml", "fog.sigma_t", True), (REFS / "S2.xml", "fog.albedo", True),
+    (REFS / "S2.xml", "light_emitter.radiance", True), (SCENES / "fog_spot.xml", "spot.intensity", True),
+    (SCENES / "fog_spot.xml", "floor_bsdf.reflectance", True), (SCENES / "fog_spot.xml", "env.radiance", True),
+    (REFS / "S2.xml", "fog.scale", False), (REFS / "S2.xml", "fog.g", False),
+    (SCENES / "fog_spot.xml", "spot.translate", False), (SCENES / "glass_box.xml", "glass.eta", False),
+])
+def test_one_adjoint_chain_for_rgb_coefficients(monkeypatch, xml, name, separable):
+    """An RGB coefficient used channel by channel (derivative_images.channel_separable) takes
+    one adjoint chain for the three channels; its image is the three-chain image to float
+    rounding (image channel k depends on the coefficient's channel k alone, sample by
+    sample). Scalars, poses and a dielectric's eta (which bends every channel's ray) keep
+    three chains."""
+    import warp_rte.derivative_images as dm
+    scene = small(str(xml))
+    direction = random_direction(scene, name)
+    calls = []
+    real = dm.channel_separable
+    monkeypatch.setattr(dm, "channel_separable", lambda *a: calls.append(real(*a)) or calls[-1])
+    one = wr.derivative_image(scene, name, direction=direction, spp=2, seed=4, boundary=False)
+    assert calls == [separable]
+    monkeypatch.setattr(dm, "channel_separable", lambda *a: False)
+    three = wr.derivative_image(scene, name, direction=direction, spp=2, seed=4, boundary=False)
+    assert np.abs(three).max() > 0
+    np.testing.assert_allclose(one, three, rtol=1e-4, atol=1e-6 * np.abs(three).max())
+
+
+def test_phong_reflectance_takes_three_adjoint_chains(monkeypatch):
+    """Phong's reflectances set its lobe probabilities, which enter the live MIS weights:
+    channel k of the image moves with every channel of them, sample by sample, so one
+    adjoint chain for the three channels would give another image."""
+    from test_parameters_fd import glossy_scene
+    import warp_rte.derivative_images as dm
+    scene = wr.load_dict(glossy_scene())
+    scene.sensors[0].width = scene.sensors[0].height = 16
+    name, direction = "plastic.reflectance", np.array([1.0, -0.5, 0.3])
+    assert not dm.channel_separable(scene, name, {"bsdfs_reflectance": None})
+    three = wr.derivative_image(scene, name, direction=direction, spp=2, seed=4, boundary=False)
+    monkeypatch.setattr(dm, "channel_separable", lambda *a: True)
+    forced = wr.derivative_image(scene, name, direction=direction, spp=2, seed=4, boundary=False)
+    assert not np.allclose(forced, three, rtol=1e-3, atol=1e-6 * np.abs(three).max())
+
+
 def test_derivative_image_is_the_same_whatever_the_chunking(monkeypatch):
     """One pixel a chain (the copies' memory cap) and two samples a chain (sample batches)
     give the image of the default chunking, to float rounding: the chunks only regroup

@@ -4,8 +4,9 @@ Term (A) runs the gradient's chain of launches (warp_rte.differentiate) with eac
 paths reading their own copies of the live arrays the parameter moves
 (`kernels.volpath.PixelCopies`): one forward chain and one adjoint chain per channel for a
 chunk of pixels, and pixel p's derivative is the adjoint of its copy dotted with the arrays'
-velocity (docs/gradient.md, "Derivative images"). Terms (B) and (C) run in forward mode
-from the same velocities (warp_rte.boundary).
+velocity (docs/gradient.md, "Derivative images"). An RGB coefficient that the estimator
+uses channel by channel (`channel_separable`) needs one adjoint chain for all three
+channels. Terms (B) and (C) run in forward mode from the same velocities (warp_rte.boundary).
 """
 from __future__ import annotations
 
@@ -57,6 +58,7 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
     e, se = _edge_counts(D.spp, sppe, sppse, D.W * D.H)
     vel = velocities(D.ds, param, direction)    # the world arrays' velocities, float64 placement
     tangents = pixel_tangents(D, param, direction, vel)
+    channels = [None] if channel_separable(scene, param, tangents) else [0, 1, 2]
     n_pix = D.W * D.H
     out = np.zeros((n_pix, 3), np.float64)
     row_bytes = sum(2 * live.capacity for live, _ in tangents.values())   # a row's values and gradients
@@ -70,15 +72,18 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
         for s0 in range(0, D.spp, count):
             c = min(count, D.spp - s0)
             opt, states = D.trace(p0, p1, s0, c, buf)
-            for ch in range(3):                    # one adjoint chain a channel
+            for ch in channels:                    # an adjoint chain a channel, or one for all
                 for rows_arr, _ in buf.copies_of.values():
                     rows_arr.grad.zero_()
                 seed_ch = np.zeros(((p1 - p0) * c, 3), np.float32)
-                seed_ch[:, ch] = 1.0 / D.spp
+                seed_ch[:, slice(None) if ch is None else ch] = 1.0 / D.spp
                 D.backprop(opt, states, seed_ch, buf)
                 for rows_arr, v in buf.copies_of.values():
-                    g = rows_arr.grad.numpy()[:p1 - p0].reshape(p1 - p0, -1)
-                    out[p0:p1, ch] += g.astype(np.float64) @ v.reshape(-1)
+                    g = rows_arr.grad.numpy()[:p1 - p0].astype(np.float64)
+                    if ch is None:                 # channel k of the copy is image channel k
+                        out[p0:p1] += np.einsum("pnk,nk->pk", g, v)
+                    else:
+                        out[p0:p1, ch] += g.reshape(p1 - p0, -1) @ v.reshape(-1)
 
     if tangents:                               # else the interior term is zero
         run_tasks(work, chunks, D.threads, progress, "derivative image",
@@ -88,6 +93,28 @@ def derivative_image(scene: Scene, param: str, direction=None, spp: int | None =
         terms = BoundaryTerms(D.ds, geometric, seed, e, se, D.threads)
         img = img + terms.derivative_image_from(vel)
     return check_finite_result(img, f"derivative image by {param}")
+
+
+# RGB coefficients that the estimator uses channel by channel, so that image channel k
+# depends on channel k alone, sample by sample: the σt and constant albedo of a homogeneous
+# medium, an emitter's radiance or intensity, a diffuse BSDF's reflectance. (Phong's
+# reflectances set its lobe probabilities, which enter the live MIS weights: not these.)
+_SEPARABLE = {"media_sigma_t": None, "media_albedo": None, "em_radiance": None, "bsdfs_reflectance": ("diffuse",)}
+
+
+def channel_separable(scene: Scene, param: str, tangents: dict) -> bool:
+    """Whether every array the parameter moves is an RGB coefficient used channel by
+    channel (`_SEPARABLE`): then one adjoint chain with all three channels seeded gives each
+    pixel's three channels at once, in the copy's own channels (tests/test_derivatives.py
+    checks it against gradient · direction with a different adjoint per channel)."""
+    kind, obj, _ = scene.params.entry(param)
+    for name in tangents:
+        if name not in _SEPARABLE:
+            return False
+        types = _SEPARABLE[name]
+        if types is not None and (kind != "bsdf" or obj.type not in types):
+            return False
+    return bool(tangents)
 
 
 _STRUCT_OF = {"geo": "geometry", "bsdfs": "bsdfs", "media": "media", "em": "emitters", "cam": "camera"}

@@ -47,7 +47,7 @@ SAMPLES_PER_LAUNCH = 4096
 PATHS_PER_THREAD = 64
 # Memory one worker's chain may spend on walk records (kernels/walk.py, WalkRecord): the
 # launches of a chain past it walk again in their adjoint instead of replaying the record.
-# 4096 paths take 2.9 MB a launch, so 23 launches (92 scattering events) are recorded.
+# 4096 paths take 5.1 MB a launch, so 13 launches (52 scattering events) are recorded.
 WALK_LOG_BYTES = 64 << 20
 
 _GEOMETRIC = {"shape": ("translate", "rotate", "vertex_positions"),
