@@ -120,7 +120,7 @@ def transmittance(geo: Geometry, media: Media, log: WalkLog, slot: int, x: wp.ve
 
 
 @wp.func(inline=True)
-def light_at_medium_point(geo: Geometry, media: Media, em: Emitters, log: WalkLog, slot: int,
+def light_at_medium_point(geo: Geometry, media: Media, log: WalkLog, slot: int,
                           x: wp.vec3, wi_view: wp.vec3, medium: int, wl: wp.vec3, dist: float,
                           le_w: wp.vec3, pdf_l: float, rng: wp.uint32):
     """fp · Le G / p · T · w_mis for the light sample (wl, dist, le_w, pdf_l) of `light_from`
@@ -146,7 +146,7 @@ def medium_nee(geo: Geometry, media: Media, em: Emitters, log: WalkLog, slot: in
     if media.sample_emitters[medium] == 1:
         e, k, u, y, rng = sample_light_point(geo, em, rng)
         wl, dist, le_w, pdf_l = light_from(geo, em, e, k, u, y, x)
-        out, rng = light_at_medium_point(geo, media, em, log, slot, x, wi_view, medium, wl, dist, le_w, pdf_l, rng)
+        out, rng = light_at_medium_point(geo, media, log, slot, x, wi_view, medium, wl, dist, le_w, pdf_l, rng)
         if e >= 0:
             out = out * distance_weight_ff(media, span, em.type[e], x, -wi_view, y, t)
     return out, rng
@@ -174,7 +174,7 @@ def equiangular_nee(geo: Geometry, media: Media, em: Emitters, log: WalkLog, slo
                 w_ea = distance_mis(p_ea, free_flight_pdf(media, span, t))
                 x = o + t * d
                 wl, dist, le_w, pdf_l = light_from(geo, em, e, k, u, y, x)
-                Lnee, rng = light_at_medium_point(geo, media, em, log, slot, x, -d, medium, wl, dist,
+                Lnee, rng = light_at_medium_point(geo, media, log, slot, x, -d, medium, wl, dist,
                                                   le_w, pdf_l, rng)
                 sig = sigma_t_at(media, medium, x)
                 logT = -sig * (t - span.t_a) + boundary_log_weight(geo, span.face_a, o, d, detach_v(sig))

@@ -202,6 +202,7 @@ def walk_loop(geo: Geometry, media: Media,
     span.medium = -1
     span_found = int(0)
     while outcome < 0:
+        m_seg = medium          # this segment's medium (see the tracking below)
         face, t_hit = find_face(geo, o_d, d_d, t_cur, t_max, skip)
         t_end = t_hit           # detached end of this segment
         if face < 0 and sampled == 1:
@@ -226,9 +227,13 @@ def walk_loop(geo: Geometry, media: Media,
             else:
                 # delta tracking (sampled) / ratio tracking (transmittance) with majorant μ.
                 # Written out here: moved into a function, even only its body, Warp's adjoint
-                # replays it with the wrong random numbers (measured: tests/test_parameters_fd.py)
+                # replays it with the wrong random numbers (measured: tests/test_parameters_fd.py).
+                # It reads m_seg, never `medium`: Warp's adjoint runs this inner loop after
+                # replaying the whole outer iteration, when `medium` already holds the next
+                # segment's (a density grid nested in fog got ∂/∂σt of the fog and lost its own,
+                # tests/test_walk_records.py; alone in vacuum, index -1 wrapped to itself).
                 replayable = 0
-                mu = wp.max(media.majorant[medium], 1.0e-30)
+                mu = wp.max(media.majorant[m_seg], 1.0e-30)
                 t = t_cur
                 tracking = int(1)
                 while tracking == 1:
@@ -236,8 +241,8 @@ def walk_loop(geo: Geometry, media: Media,
                     if t >= t_end:
                         tracking = 0
                     else:
-                        sig = sigma_t_at(media, medium, o + t * d)
-                        sig_d = detach_v(sigma_t_at(media, medium, o_d + t * d_d))
+                        sig = sigma_t_at(media, m_seg, o + t * d)
+                        sig_d = detach_v(sigma_t_at(media, m_seg, o_d + t * d_d))
                         if sampled == 0:
                             # ratio tracking: T *= 1 - σt/μ
                             if 1.0 - mean3(sig_d) / mu <= 1.0e-12:

@@ -12,13 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import warp as wp
 import warp_rte as wr
 from warp_rte import differentiate
-from warp_rte.kernels.walk import MAX_LIVE_CROSSINGS
+from warp_rte.kernels.walk import MAX_LIVE_CROSSINGS, WalkRecord
 
 from test_null_crossings import nested_boxes
 from test_parameters_fd import grid_scene
 
+RECORD_BYTES = wp.types.type_size_in_bytes(WalkRecord)
 PARAMS = ["m0.sigma_t", "m1.sigma_t", "m2.sigma_t", "m1.albedo", "m2.scale", "camera.translate"]
 
 
@@ -38,7 +40,7 @@ def _gradient(scene: wr.Scene, monkeypatch, budget: int) -> dict:
         return wr.gradient(scene, adj, PARAMS, spp=8, seed=5, boundary=False, threads=2)
 
 
-@pytest.mark.parametrize("budget", [1 << 40, 4096 * differentiate.WALKS_PER_PATH * 88])
+@pytest.mark.parametrize("budget", [1 << 40, 4096 * differentiate.WALKS_PER_PATH * RECORD_BYTES])
 def test_replayed_walks_give_the_gradient_of_walking_again(monkeypatch, budget):
     """Same gradient with records (in all launches, or in the first ones of each chain only:
     one launch's worth of bytes mixes both kinds in a chain) and without, to float
@@ -121,3 +123,24 @@ def test_heterogeneous_media_walk_again_in_the_adjoint(monkeypatch):
     g = wr.gradient(grid, adj, ["smoke.scale"], spp=4, seed=1, boundary=False, threads=1)
     assert np.isfinite(g["smoke.scale"]) and g["smoke.scale"] != 0.0
     np.testing.assert_allclose(g["smoke.scale"], ref["smoke.scale"], rtol=1e-6)
+
+
+def smoke_in_fog() -> dict:
+    """grid_scene's smoke (a density grid) nested in a homogeneous fog cube: walks go from
+    vacuum into the fog, into the smoke and back, and the smoke's walks are walked again in
+    the adjoint while the fog-only ones are replayed."""
+    spec = grid_scene()
+    spec["fog_box"] = {"type": "cube", "to_world": {"scale": 1.1}, "bsdf": {"type": "null"},
+                       "interior": {"type": "homogeneous", "id": "fog", "sigma_t": [0.3, 0.4, 0.5], "albedo": 0.7}}
+    spec["box"]["exterior"] = {"type": "ref", "id": "fog"}
+    return spec
+
+
+@pytest.mark.parametrize("name,h", [("fog.sigma_t", 0.05), ("fog.albedo", 0.05), ("smoke.scale", 0.3)])
+def test_heterogeneous_medium_nested_in_a_homogeneous_one(name, h):
+    """d(Σ I)/dπ of both media against central differences (fd_check, 16 seeds at 64 spp).
+    Before the tracking loop read its own segment's medium (kernels/walk.py, m_seg), Warp's
+    adjoint ran it with the next segment's: measured (12 seeds, 32 spp) ∂/∂σt of the fog
+    -413 against FD's -92, and ∂/∂scale of the smoke -27.6 against -7.7; now -93.7 and -8.9."""
+    from test_parameters_fd import fd_check
+    fd_check(smoke_in_fog(), name, h, spp=64, seeds=16)
