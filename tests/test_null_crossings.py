@@ -53,16 +53,16 @@ def test_the_scene_crosses_more_faces_than_are_recorded():
     assert 2 * N_BOXES > MAX_LIVE_CROSSINGS
 
 
-def test_warnings_name_nested_media_but_no_crossing_limit():
-    """gradient warned that crossings past the fourth were not differentiated; it still
-    warns about the bias of nested media's silhouettes (the xfail test below)."""
+def test_no_warning_about_crossings_or_nested_media():
+    """gradient warned that crossings past the fourth were not differentiated, and later
+    that the boundary terms across nested media's silhouettes were biased (that was the
+    camera lying in a face's plane, test_camera_translation_outside_two_nested_media...)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         wr.gradient(nested_boxes(), np.ones((RES, RES, 3), np.float32), ["camera.translate"],
                     spp=1, sppe=1, sppse=1)
     messages = [str(w.message) for w in caught]
-    assert not [m for m in messages if "not differentiated" in m], messages
-    assert [m for m in messages if "bound media nested in other media" in m and "box1" in m], messages
+    assert not [m for m in messages if "not differentiated" in m or "nested" in m], messages
 
 
 def _adjoints() -> list[np.ndarray]:
@@ -101,15 +101,17 @@ def test_camera_translation_inside_eight_nested_media_matches_fd():
     assert np.all(np.abs(z) < 4.0), (ours, fd, z)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known bias: camera motion seen across nested media "
-                   "(README, Not covered); found while testing the crossings")
 def test_camera_translation_outside_two_nested_media_matches_fd():
-    """The camera outside two nested fog cubes (their silhouettes in view, single and double
-    scattering): the gradient misses the FD by 5-15 % (measured on seeds 0-15: z = (-4.7,
-    -2.7, -5.9), gradient (-112.8, -125.1, -0.2) against FD (-97.6, -118.8, 12.8)). With
-    one cube the camera-pose tests pass, and the crossing limit plays no part here (at most
-    four crossings a ray): the cause lies in the boundary terms of nested media."""
-    scene = nested_boxes(2, origin=(0.6, -4.0, 0.9), target=(0, 0, 0), fov=40.0, max_depth=3, inside=False)
+    """The camera outside two nested fog cubes, their silhouettes in view (single and double
+    scattering). Measured on seeds 0-15: z = (0.29, 0.37, -0.00), gradient (-99.7, -118.7,
+    13.1) against FD (-100.6, -119.4, 13.1).
+
+    This test was an expected failure, read as a 5-15 % bias of nested media, with the
+    camera at z = 0.9: in the plane of the inner cube's top face. There the image has a
+    kink, and no derivative exists. Moving up shows that face from above, while moving
+    down hides it, so the outline moves differently on the two sides. Central differences
+    average the two one-sided slopes (z = (-4.7, -2.7, -5.9) there). A single cube of
+    half-size 0.9 seen from z = 0.9 does the same, and one of half-size 1 does not."""
+    scene = nested_boxes(2, origin=(0.6, -4.0, 0.95), target=(0, 0, 0), fov=40.0, max_depth=3, inside=False)
     z, ours, fd = translation_z(scene, range(16), edge_spp=16, fd_spp=64)
     assert np.all(np.abs(z) < 4.0), (ours, fd, z)

@@ -85,11 +85,6 @@ def _limits_hit(scene: Scene) -> list[str]:
         out.append(f"edges seen through or in the smooth BSDFs {smooth} (delta vertices) get "
                    "no boundary term: the motion of a silhouette seen through smooth glass or "
                    "in a mirror is missing")
-    nested = sorted(sh.id for sh in scene.shapes if sh.interior is not None and sh.exterior is not None)
-    if nested:
-        out.append(f"the shapes {nested} bound media nested in other media: the boundary terms "
-                   "across their silhouettes are biased (5-15 % measured with a moving camera, "
-                   "tests/test_null_crossings.py)")
     return out
 
 
