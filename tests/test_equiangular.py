@@ -189,3 +189,17 @@ def test_equiangular_is_an_integrator_property(tmp_path):
     (tmp_path / "on.xml").write_text(on)
     assert wr.load_file(str(tmp_path / "off.xml")).integrator.equiangular is False
     assert wr.load_file(str(tmp_path / "on.xml")).integrator.equiangular is True
+
+
+@pytest.mark.parametrize("name,direction", [("fog.sigma_t", (1.0, -0.5, 0.3)), ("spot.translate", (0.5, 0.0, 1.0))])
+def test_derivative_image_with_equiangular_sampling(name, direction):
+    """gradient(adjoint) · direction = Σ adjoint · derivative_image with equiangular sampling
+    on (one adjoint chain for σt, three for the pose): the per-pixel copies and the third
+    walk slot of each event serve the derivative image as they serve the gradient."""
+    scene = wr.load_dict(spot_above_fog())
+    adj = np.random.default_rng(1).random((RES, RES, 3)).astype(np.float32)
+    g = wr.gradient(scene, adj, [name], spp=4, seed=2, boundary=False)[name]
+    d = wr.derivative_image(scene, name, direction=np.array(direction), spp=4, seed=2, boundary=False)
+    g_dir = float(np.sum(np.asarray(g) * np.array(direction)))
+    assert abs(g_dir) > 1e-3
+    assert np.isclose(g_dir, float(np.sum(adj * d)), rtol=1e-4, atol=1e-6), (g_dir, float(np.sum(adj * d)))
