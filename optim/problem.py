@@ -173,6 +173,8 @@ class InverseProblem:
     sppe, sppse: the boundary terms' camera edge samples and edge-sampling paths per pixel
         (warp_rte.gradient; default spp).
     threads: CPU threads of the renderer (default: its choice).
+    device: the Warp device of every render and gradient ("cpu", or "cuda", "cuda:N":
+        tests/test_cuda.py; untested on this project's machines, which have no GPU).
     executor: where each evaluation's views (one per target sensor) run: None, in this
         process, one after another; or an optim.RayExecutor, on the workers of a Ray
         cluster. The results are summed in the same order either way, so they are the same
@@ -183,7 +185,7 @@ class InverseProblem:
                  params: Mapping[str, tuple], loss: str = "l2", spp: int | None = None,
                  boundary: bool = True, reparam: Mapping[str, str] | None = None,
                  pyramid_levels: int = losses.DEFAULT_LEVELS, threads: int | None = None,
-                 sppe: int | None = None, sppse: int | None = None, executor=None):
+                 sppe: int | None = None, sppse: int | None = None, executor=None, device: str = "cpu"):
         if not targets:
             raise ValueError("an inverse problem needs at least one target image")
         if not params:
@@ -219,6 +221,7 @@ class InverseProblem:
         self.sppe = sppe
         self.sppse = sppse
         self.threads = threads
+        self.device = wr.check_device(device)
         self.executor = executor
         self.x0 = np.concatenate([p.to_unit(scene.params[p.name]) for p in self.parameters])
         self.x0 = np.clip(self.x0, 0.0, 1.0)
@@ -285,15 +288,16 @@ class InverseProblem:
         """One sensor's share of `evaluate` at the scene's current values: its loss, and
         ∂loss/∂value for every parameter as flat float64 arrays (None without gradient).
         Executors run this where the views are sent (optim.executors)."""
-        image = wr.render(self.scene, spp=self.spp, seed=seed, sensor=sensor, threads=self.threads)
+        image = wr.render(self.scene, spp=self.spp, seed=seed, sensor=sensor, threads=self.threads,
+                          device=self.device)
         second = wr.render(self.scene, spp=self.spp, seed=gradient_seed(seed), sensor=sensor,
-                           threads=self.threads)
+                           threads=self.threads, device=self.device)
         loss, adjoint = self.image_loss(image, self.targets[sensor], second)
         if not gradient:
             return loss, None
         g = wr.gradient(self.scene, adjoint, self.names, spp=self.spp, seed=gradient_seed(seed),
                         boundary=self.boundary, sensor=sensor, threads=self.threads,
-                        sppe=self.sppe, sppse=self.sppse)
+                        sppe=self.sppe, sppse=self.sppse, device=self.device)
         return loss, {name: np.asarray(g[name], dtype=np.float64).reshape(-1) for name in self.names}
 
     def __getstate__(self) -> dict:

@@ -503,6 +503,9 @@ def test_optimize_cli_refuses_a_checkpoint_in_one_line(problem, tmp_path, capsys
     (["derivative", "{scene}", "-o", "{tmp}/x.exr", "--param", "fog.sigma_t"],
      r"fog\.sigma_t has shape \(3,\): pass a direction"),
     (["optimize", "{tmp}/nope.toml"], r"nope\.toml: no such problem file"),
+    (["render", "{scene}", "-o", "{tmp}/x.exr", "--device", "gpu"], r"device='gpu': Warp has no such device here"),
+    (["derivative", "{scene}", "-o", "{tmp}/x.exr", "--param", "fog.g", "--device", "gpu"],
+     r"device='gpu': Warp has no such device here"),
 ])
 def test_cli_user_errors_are_one_line_and_exit_2(tmp_path, capsys, args, message):
     (tmp_path / "d.exr").mkdir()
@@ -613,3 +616,20 @@ def test_a_cache_that_cannot_heal_names_the_folder(monkeypatch):
                                                             r"clear it with `rm -rf .*` or point WARP_CACHE_PATH"):
         kernel_cache.load(fake, "cpu")
     assert len(calls) == 2                             # one retry, not a loop
+
+
+@pytest.mark.parametrize("device", ["gpu", "cuda:7", 3])
+def test_an_unknown_device_is_refused_by_name(device, capsys):
+    """A device Warp does not have here is a ValueError naming it and the machine's devices,
+    from render, gradient and derivative_image alike; the kernel cache is not touched (it
+    used to take the failure for a corrupt cache entry and remove that entry)."""
+    scene = wr.load_file(str(REFS / "S1.xml"))
+    adj = np.ones((64, 64, 3), np.float32)
+    calls = [lambda: wr.render(scene, spp=1, device=device),
+             lambda: wr.gradient(scene, adj, ["fog.sigma_t"], spp=1, boundary=False, device=device),
+             lambda: wr.derivative_image(scene, "fog.sigma_t", direction=(1, 1, 1), spp=1, boundary=False,
+                                         device=device)]
+    for call in calls:
+        with pytest.raises(ValueError, match=rf"device={device!r}: Warp has no such device here .*this machine has cpu(, cuda:\d+)*$"):
+            call()
+    assert "removed it" not in capsys.readouterr().err

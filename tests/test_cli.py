@@ -81,7 +81,7 @@ def test_render_writes_exr_and_png(fake, scene_file, tmp_path, capsys):
     (path,), defaults = fake.last("load_file")
     assert path == str(scene_file) and defaults == {"res": "16", "sigma_t": "2.5"}
     _, kwargs = fake.last("render")
-    assert kwargs == {"spp": 3, "seed": 5, "sensor": "camera", "threads": 2, "progress": True}
+    assert kwargs == {"spp": 3, "seed": 5, "sensor": "camera", "threads": 2, "progress": True, "device": "cpu"}
     stdout = capsys.readouterr().out
     assert "rendered 5x4 at 3 spp in" in stdout
     assert str(out) in stdout and str(out.with_suffix(".png")) in stdout
@@ -90,8 +90,17 @@ def test_render_writes_exr_and_png(fake, scene_file, tmp_path, capsys):
 def test_render_defaults_to_the_scene_spp(fake, scene_file, tmp_path, capsys):
     assert main(["render", str(scene_file), "-o", str(tmp_path / "r.exr")]) == 0
     _, kwargs = fake.last("render")
-    assert kwargs == {"spp": None, "seed": 0, "sensor": None, "threads": None, "progress": True}
+    assert kwargs == {"spp": None, "seed": 0, "sensor": None, "threads": None, "progress": True,
+                      "device": "cpu"}
     assert "at 7 spp" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command", [["render"], ["derivative", "--param", "fog.sigma_t"]])
+def test_device_flag(fake, scene_file, tmp_path, command):
+    """--device goes to the renderer as given (which refuses a device Warp has not got)."""
+    assert main([command[0], str(scene_file), *command[1:], "-o", str(tmp_path / "r.exr"), "--device", "cuda:1"]) == 0
+    _, kwargs = fake.last("render" if command[0] == "render" else "derivative_image")
+    assert kwargs["device"] == "cuda:1"
 
 
 @pytest.mark.parametrize("command", [["render"], ["derivative", "--param", "fog.sigma_t"]])
@@ -116,7 +125,7 @@ def test_derivative_writes_exr_and_diverging_png(fake, scene_file, tmp_path, cap
     (_, param), kwargs = fake.last("derivative_image")
     assert param == "fog.sigma_t"
     assert kwargs == {"direction": (1.0, 0.0, 0.5), "spp": 4, "seed": 1, "boundary": False,
-                      "sensor": None, "threads": None, "progress": True}
+                      "sensor": None, "threads": None, "progress": True, "device": "cpu"}
     stdout = capsys.readouterr().out
     assert "without boundary terms" in stdout and f"+{scale:.3g}" in stdout
 

@@ -87,12 +87,14 @@ class FakeRenderer:
         k = 1.0 if sensor in (None, "camera") else 0.5      # a second view, dimmer
         return k * (s * self.P[..., None] + a * self.Q[..., None])      # float64: exact differences
 
-    def render(self, scene, spp=None, seed=0, sensor=None, threads=None, progress=False):
+    def render(self, scene, spp=None, seed=0, sensor=None, threads=None, progress=False, device="cpu"):
+        assert device == "cpu"
         self.render_seeds.append(seed)
         return self.image(scene, sensor)
 
     def gradient(self, scene, image_adjoint, params, spp=None, seed=0, boundary=True,
-                 sensor=None, threads=None, progress=False, sppe=None, sppse=None):
+                 sensor=None, threads=None, progress=False, sppe=None, sppse=None, device="cpu"):
+        assert device == "cpu"
         self.gradient_seeds.append(seed)
         k = 1.0 if sensor in (None, "camera") else 0.5
         adj = np.asarray(image_adjoint, dtype=np.float64)
@@ -536,3 +538,17 @@ def test_optimize_subcommand(scene_loader, tmp_path, capsys):
     assert args.func(args) == 0
     out = capsys.readouterr().out
     assert "adam: 3 iterations, reached max_iter=3" in out and "(truth [2.0, 2.0, 2.0])" in out
+    (tmp_path / "other").mkdir()
+    bad = parser.parse_args(["optimize", str(_write(tmp_path / "other", GOOD)), "--device", "gpu"])
+    with pytest.raises(ValueError, match=r"device='gpu': Warp has no such device here"):
+        bad.func(bad)
+
+
+def test_inverse_problem_refuses_an_unknown_device():
+    """InverseProblem(device=...) is checked when it is made, naming the machine's devices;
+    the default is the CPU."""
+    scene = fog_box(sigma_t=1.0)
+    target = np.zeros((scene.sensors[0].height, scene.sensors[0].width, 3), np.float32)
+    assert optim.InverseProblem(scene, {"camera": target}, {"fog.sigma_t": (0.1, 10.0)}).device == "cpu"
+    with pytest.raises(ValueError, match=r"device='gpu': Warp has no such device here"):
+        optim.InverseProblem(scene, {"camera": target}, {"fog.sigma_t": (0.1, 10.0)}, device="gpu")

@@ -14,6 +14,7 @@ from .loader import SceneError, load_dict, load_file
 from .render import NonFiniteResultError, render
 from .scene import ParameterError, Scene
 from .tape import render_wp
+from .upload import check_device
 
 try:
     from importlib.metadata import PackageNotFoundError, version as _version
@@ -22,4 +23,4 @@ except PackageNotFoundError:      # imported from a source folder that was never
     __version__ = "unknown"
 
 __all__ = ["__version__", "Scene", "ParameterError", "SceneError", "NonFiniteResultError", "load_file", "load_dict", "render",
-           "derivative_image", "gradient", "render_wp", "read_image", "write_image"]
+           "derivative_image", "gradient", "render_wp", "read_image", "write_image", "check_device"]

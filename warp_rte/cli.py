@@ -118,7 +118,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     exr, png = _outputs(args.output)
     t0 = time.perf_counter()
     img = wr.render(scene, spp=args.spp, seed=args.seed, sensor=args.sensor,
-                    threads=args.threads, progress=True)
+                    threads=args.threads, progress=True, device=args.device)
     seconds = time.perf_counter() - t0
     write_image(exr, img)
     write_image(png, img)
@@ -149,7 +149,7 @@ def _cmd_derivative(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     d = wr.derivative_image(scene, args.param, direction=args.direction, spp=args.spp, seed=args.seed,
                             boundary=args.boundary, sensor=args.sensor, threads=args.threads,
-                            progress=True)
+                            progress=True, device=args.device)
     seconds = time.perf_counter() - t0
     write_image(exr, d)
     scale = save_derivative_png(png, d)
@@ -182,6 +182,8 @@ def _build_parser() -> argparse.ArgumentParser:
     common.add_argument("--sensor", default=None, help="sensor id (default: the first sensor)")
     common.add_argument("--threads", type=_positive_int, default=None,
                         help="CPU threads (default: the renderer's choice)")
+    common.add_argument("--device", default="cpu",
+                        help="Warp device: cpu (default) or cuda, cuda:N (tests/test_cuda.py; untested here, no GPU)")
     common.add_argument("--equiangular", action="store_true",
                         help="equiangular sampling of light in homogeneous media, combined with free flight "
                              "by MIS (docs/equiangular.md); the integrator property 'equiangular' does the same")

@@ -45,7 +45,7 @@ def _cache_dirs(name: str) -> list[str]:
 
 
 @contextmanager
-def _quiet():
+def quiet_init():
     """Warp's start-up banner and module-load lines (log level INFO) silenced for the
     package's own loads, and the user's log level restored after: importing or using
     warp_rte changes no global Warp setting."""
@@ -68,7 +68,7 @@ def load(module: types.ModuleType, device: str = "cpu") -> None:
         if key in _loaded:
             return
         try:
-            with _quiet():
+            with quiet_init():
                 wp.load_module(module, device=device)
         except Exception as first:      # Warp raises bare Exception, JSONDecodeError, OSError
             dirs = [d for d in _cache_dirs(module.__name__) if os.path.isdir(d)]
@@ -79,7 +79,7 @@ def load(module: types.ModuleType, device: str = "cpu") -> None:
                         type(first).__name__, first)
             wp.get_module(module.__name__).mark_modified()
             try:
-                with _quiet():
+                with quiet_init():
                     wp.load_module(module, device=device)
             except Exception as second:
                 raise KernelCacheError(

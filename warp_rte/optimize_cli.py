@@ -168,8 +168,8 @@ def _load_scene(path: Path, top: _Table) -> wr.Scene:
         return wr.load_file(str(scene_path), **values)
 
 
-def _targets(path: Path, top: _Table, scene: wr.Scene,
-             threads: int | None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def _targets(path: Path, top: _Table, scene: wr.Scene, threads: int | None,
+             device: str = "cpu") -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """{sensor: target image}, and the parameter values the first synthesised one used."""
     targets_t = top.table("targets", None)
     if not targets_t.data:
@@ -201,7 +201,7 @@ def _targets(path: Path, top: _Table, scene: wr.Scene,
                     saved[name] = scene.params[name]
                     scene.params[name] = _number_or_list(value)
             with _at(path, t.key):
-                out[sid] = wr.render(scene, spp=spp, seed=seed, sensor=sid, threads=threads)
+                out[sid] = wr.render(scene, spp=spp, seed=seed, sensor=sid, threads=threads, device=device)
             if not truth:
                 truth = {name: scene.params[name] for name in scene.params}
         finally:
@@ -247,13 +247,13 @@ def _params(path: Path, top: _Table, scene: wr.Scene):
 
 # --------------------------------------------------------------------------- running
 def run_problem_file(path: str | Path, resume: bool = False, threads: int | None = None,
-                     progress: bool = True, overwrite: bool = False) -> optim.Result:
+                     progress: bool = True, overwrite: bool = False, device: str = "cpu") -> optim.Result:
     """Read a problem file, solve it, and write the results into its output folder.
 
     The folder is locked for the run (a second writer is refused), and a folder that holds
     an earlier run's checkpoint is refused unless `resume` (continue it) or `overwrite`
-    (start afresh) is given."""
-    return _run_file(Path(path), resume, threads, progress, overwrite)[0]
+    (start afresh) is given. `device`: the Warp device of every render and gradient."""
+    return _run_file(Path(path), resume, threads, progress, overwrite, device)[0]
 
 
 def _claim_output(path: Path, output: Path, resume: bool, overwrite: bool) -> None:
@@ -272,7 +272,7 @@ def _claim_output(path: Path, output: Path, resume: bool, overwrite: bool) -> No
 
 
 def _run_file(path: Path, resume: bool, threads: int | None, progress: bool,
-              overwrite: bool = False) -> tuple[optim.Result, Path, dict[str, Any]]:
+              overwrite: bool = False, device: str = "cpu") -> tuple[optim.Result, Path, dict[str, Any]]:
     """run_problem_file, also returning the output folder and the known true values."""
     try:
         data = tomllib.loads(path.read_text())
@@ -306,7 +306,7 @@ def _run_file(path: Path, resume: bool, threads: int | None, progress: bool,
     with FolderLock(output):           # held until the last output is written
         _claim_output(path, output, resume, overwrite)
         scene = _load_scene(path, top)
-        targets, truth = _targets(path, top, scene, threads)
+        targets, truth = _targets(path, top, scene, threads, device)
         if loss == "pyramid":
             for sid, image in targets.items():
                 with _at(path, "pyramid_levels"):
@@ -316,7 +316,7 @@ def _run_file(path: Path, resume: bool, threads: int | None, progress: bool,
         truth = {k: v for k, v in truth.items() if v is not None}
         problem = optim.InverseProblem(scene, targets, bounds, loss=loss, spp=spp, boundary=boundary,
                                        reparam=reparam, pyramid_levels=levels, threads=threads,
-                                       sppe=sppe, sppse=sppse)
+                                       sppe=sppe, sppse=sppse, device=device)
         if rates:
             lr = {name: rates.get(name, lr) for name in bounds if name in rates or lr is not None}
         try:
@@ -325,7 +325,7 @@ def _run_file(path: Path, resume: bool, threads: int | None, progress: bool,
                                  **{k: v for k, v in tolerances.items() if v is not None})
         except ValueError as e:       # e.g. boundary = true for a point light's pose
             raise ProblemFileError(f"{path}: {e}") from None
-        _write_outputs(output, path, problem, result, truth, final_spp, threads)
+        _write_outputs(output, path, problem, result, truth, final_spp, threads, device)
         return result, output, truth
 
 
@@ -334,7 +334,7 @@ def _jsonable(v: Any) -> Any:
 
 
 def _write_outputs(output: Path, path: Path, problem: optim.InverseProblem, result: optim.Result,
-                   truth: dict[str, Any], final_spp: int | None, threads: int | None) -> None:
+                   truth: dict[str, Any], final_spp: int | None, threads: int | None, device: str) -> None:
     summary = {"problem": str(path), "method": result.method, "stop_reason": result.stop_reason,
                "params": {k: _jsonable(v) for k, v in result.params.items()},
                "truth": {k: _jsonable(v) for k, v in truth.items()}, "history": result.history}
@@ -343,14 +343,14 @@ def _write_outputs(output: Path, path: Path, problem: optim.InverseProblem, resu
     optim.plot_params(result.history, output / "params.png", truth=truth)
     for sid, target in problem.targets.items():
         wr.write_image(output / f"target_{sid}.png", target)
-        image = wr.render(problem.scene, spp=final_spp, seed=0, sensor=sid, threads=threads)
+        image = wr.render(problem.scene, spp=final_spp, seed=0, sensor=sid, threads=threads, device=device)
         wr.write_image(output / f"final_{sid}.exr", image)
         wr.write_image(output / f"final_{sid}.png", image)
 
 
 # --------------------------------------------------------------------------- the subcommand
 def add_optimize_subcommand(subparsers: argparse._SubParsersAction) -> None:
-    """Declare `warp-rte optimize PROBLEM.toml [--resume] [--threads T]`."""
+    """Declare `warp-rte optimize PROBLEM.toml [--resume] [--threads T] [--device D]`."""
     p = subparsers.add_parser("optimize", help="solve an inverse problem described in a TOML file")
     p.add_argument("problem", help="TOML problem file (see warp_rte.optimize_cli)")
     p.add_argument("--resume", action="store_true",
@@ -358,6 +358,8 @@ def add_optimize_subcommand(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="start afresh even though the output folder holds an earlier run's checkpoint")
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: the renderer's choice)")
+    p.add_argument("--device", default="cpu",
+                   help="Warp device: cpu (default) or cuda, cuda:N (tests/test_cuda.py; untested here, no GPU)")
     p.set_defaults(func=cmd_optimize)
 
 
@@ -365,7 +367,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     """Run `warp-rte optimize`; prints the recovered values and where the results went."""
     t0 = time.perf_counter()
     result, output, truth = _run_file(Path(args.problem), args.resume, args.threads, progress=True,
-                                      overwrite=args.overwrite)
+                                      overwrite=args.overwrite, device=args.device)
     seconds = time.perf_counter() - t0
     h = result.history
     print(f"{result.method}: {len(h)} iterations, {result.stop_reason}; final loss {h[-1]['loss']:.6g}; "

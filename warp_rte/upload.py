@@ -70,6 +70,19 @@ def check_media_resolvable(scene: Scene) -> None:
                 f"At most {limit:.3g} is supported here: rescale the scene's units or lower {name}")
 
 
+def check_device(device) -> str:
+    """`device` as Warp names it, refused with the devices this machine has where Warp has
+    no such device. Before this check, a wrong name reached the kernel cache's loader,
+    which took it for a corrupt entry and removed that entry."""
+    with kernel_cache.quiet_init():
+        known = [str(d) for d in wp.get_devices()]
+    try:
+        return str(wp.get_device(device))
+    except (RuntimeError, ValueError) as e:
+        raise ValueError(f"device={device!r}: Warp has no such device here ({e}); this machine has "
+                         f"{', '.join(known)}") from None
+
+
 class DeviceScene:
     """One scene's arrays on `device`.
 
@@ -80,7 +93,7 @@ class DeviceScene:
     def __init__(self, scene: Scene, sensor: str | None = None, device: str = "cpu",
                  grad_params: set[str] | frozenset = frozenset()):
         self.scene = scene
-        self.device = device
+        self.device = device = check_device(device)
         # Load (compile) the tracer here, on the calling thread: Warp's module loading is not
         # thread-safe, and the row chunks launch it from worker threads. kernel_cache.load
         # heals a corrupt cache entry.
