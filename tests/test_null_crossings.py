@@ -17,7 +17,6 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-import pytest
 
 import warp_rte as wr
 from warp_rte.kernels.walk import MAX_LIVE_CROSSINGS
