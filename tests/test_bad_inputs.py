@@ -504,7 +504,7 @@ def test_optimize_cli_refuses_a_checkpoint_in_one_line(problem, tmp_path, capsys
      r"fog\.sigma_t has shape \(3,\): pass a direction"),
     (["optimize", "{tmp}/nope.toml"], r"nope\.toml: no such problem file"),
     (["render", "{scene}", "-o", "{tmp}/x.exr", "--device", "gpu"], r"device='gpu': Warp has no such device here"),
-    (["derivative", "{scene}", "-o", "{tmp}/x.exr", "--param", "fog.g", "--device", "gpu"],
+    (["derivative", "{scene}", "-o", "{tmp}/x.exr", "--param", "fog.scale", "--device", "gpu"],
      r"device='gpu': Warp has no such device here"),
 ])
 def test_cli_user_errors_are_one_line_and_exit_2(tmp_path, capsys, args, message):
