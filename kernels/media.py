@@ -79,6 +79,12 @@ def log3(v: wp.vec3) -> wp.vec3:
 
 
 @wp.func
+def exp3(v: wp.vec3) -> wp.vec3:
+    """exp of each channel: a transmittance (RGB) from its log weight."""
+    return wp.vec3(wp.exp(v[0]), wp.exp(v[1]), wp.exp(v[2]))
+
+
+@wp.func
 def medium_sigma(media: Media, m: int, x: wp.vec3) -> wp.vec3:
     """σt(x) of medium m, 0 outside any medium (m = -1)."""
     if m < 0:

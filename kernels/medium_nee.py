@@ -30,10 +30,10 @@ from .autodiff import detach_v
 from .constants import EMITTER_CONSTANT
 from .emitters import Emitters, light_from, sample_light_point
 from .geometry import Geometry
-from .media import Media, albedo_at, mean3, sigma_t_at
+from .media import Media, albedo_at, exp3, sigma_t_at
 from .phase import phase_eval
 from .sampling import power_heuristic
-from .walk import WALK_REACHED, FlightSpan, WalkLog, boundary_log_weight, logged_walk
+from .walk import WALK_REACHED, FlightSpan, WalkLog, boundary_log_weight, flight_pdf, logged_walk
 
 
 @wp.func
@@ -64,11 +64,9 @@ def equiangular_pdf(span: FlightSpan, o: wp.vec3, d: wp.vec3, y: wp.vec3, t: flo
 
 @wp.func
 def free_flight_pdf(media: Media, span: FlightSpan, t: float) -> float:
-    """p_ff(t) of a collision at t in the span (detached): the spectral mean of
-    `homogeneous_flight`'s channels, after no collision in the vacuum before t_a."""
-    sig = detach_v(sigma_t_at(media, span.medium, wp.vec3(0.0)))
-    s = t - span.t_a
-    return mean3(wp.vec3(sig[0] * wp.exp(-sig[0] * s), sig[1] * wp.exp(-sig[1] * s), sig[2] * wp.exp(-sig[2] * s)))
+    """p_ff(t) of a collision at t in the span (detached; `flight_pdf`), after no
+    collision in the vacuum before t_a."""
+    return flight_pdf(media, span.medium, t - span.t_a, 1)
 
 
 @wp.func
@@ -115,7 +113,7 @@ def transmittance(geo: Geometry, media: Media, log: WalkLog, slot: int, x: wp.ve
                                                        dist * (1.0 - 1.0e-5), 0, rng)
     T = wp.vec3(0.0)
     if outcome == WALK_REACHED:
-        T = wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
+        T = exp3(logw)
     return T, rng
 
 
@@ -178,7 +176,7 @@ def equiangular_nee(geo: Geometry, media: Media, em: Emitters, log: WalkLog, slo
                                                   le_w, pdf_l, rng)
                 sig = sigma_t_at(media, medium, x)
                 logT = -sig * (t - span.t_a) + boundary_log_weight(geo, span.face_a, o, d, detach_v(sig))
-                T0 = wp.vec3(wp.exp(logT[0]), wp.exp(logT[1]), wp.exp(logT[2]))
+                T0 = exp3(logT)
                 sigma_s = wp.cw_mul(albedo_at(media, medium, x), sig)
                 out = wp.cw_mul(wp.cw_mul(T0, sigma_s), Lnee) * (w_ea / p_ea)
     return out, rng

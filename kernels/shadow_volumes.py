@@ -21,7 +21,7 @@ import warp as wp
 from .linear import MODE_FORWARD, Linear, MovingVertex, Segment
 from .emitters import Emitters
 from .geometry import Geometry
-from .media import Media, albedo_at, sigma_t_at
+from .media import Media, albedo_at, exp3, sigma_t_at
 from .walk import WALK_REACHED, walk
 from .phase import phase_eval
 from .shadows import Shadows, point_light_value, shadow_row, side_transmittance, wedge_adjoint, wedge_tangent
@@ -94,7 +94,7 @@ def shadow_segment(geo: Geometry, media: Media, em: Emitters, opt: Options, sh: 
                     x = seg.o + t * seg.d
                     N = wp.cross(geo.vertices[sh.v0[k]] - em.position[e], geo.vertices[sh.v1[k]] - em.position[e])
                     dF, rng = medium_nee_jump(geo, media, em, e, x, -seg.d, med, wp.normalize(N), sh.eps, rng)
-                    T = wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
+                    T = exp3(logw)
                     S = wp.cw_mul(albedo_at(media, med, x), sigma_t_at(media, med, x))
                     W = wp.cw_mul(wp.cw_mul(seg.beta, T), wp.cw_mul(S, dF)) * (inv_m / (wp.abs(nd) * sh.pdf[k]))
                     if finite3(W) == 0:

@@ -42,7 +42,7 @@ from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC, BSDF_NULL, EMITTER_SPOT
 from .emitters import Emitters, spot_falloff
 from .geometry import Geometry, face_normal, find_face, medium_after, ray_triangle, shading_normal
 from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
-from .media import Media
+from .media import Media, exp3
 from .walk import STUCK_CROSSINGS, WALK_REACHED, walk
 from .sampling import cdf_index, coordinate_system, to_local
 from .tangents import camera_ray_adjoint, camera_ray_tangent, finite3, hit_adjoint, hit_tangent, project
@@ -208,7 +208,7 @@ def side_transmittance(geo: Geometry, media: Media, p: wp.vec3, x: wp.vec3, offs
         rs = wp.length(vs)
         outcome, fo, to, mo, logw, rng = walk(geo, media, xs, vs / rs, medium, face, rs * (1.0 - 1.0e-5), 0, rng)
         if outcome == WALK_REACHED:
-            T = T - sgn * wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
+            T = T - sgn * exp3(logw)
     return T, rng
 
 
@@ -351,7 +351,7 @@ def shadow_camera_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
     outcome, fo, to, m, logw, rng = walk(geo, media, o, d, cam.medium, -1, t_hit * (1.0 - 1.0e-5), 0, rng)
     if outcome != WALK_REACHED:
         return
-    Y = wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
+    Y = exp3(logw)
     n_r = face_normal(geo, face)
     wgt, g_dir = shadow_sample_weight(geo, em, sh, k, t, x, n_r, camera_film_jacobian(cam, x, n_r))
     if wgt <= 0.0:
@@ -426,7 +426,7 @@ def shadow_vertex(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
                     outcome, fo, to, m_x, logw, rng = walk(geo, media, y, w, med, wp.where(kind == VERTEX_SURFACE, y_face, -1),
                                                            t_hit * (1.0 - 1.0e-5), 0, rng)
                     if outcome == WALK_REACHED:
-                        Y = wp.cw_mul(wp.cw_mul(beta, f), wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2])))
+                        Y = wp.cw_mul(wp.cw_mul(beta, f), exp3(logw))
                         n_r = face_normal(geo, face)
                         wgt, g_dir = shadow_sample_weight(geo, em, sh, k, t, x, n_r, wp.abs(wp.dot(n_r, w)) / (r * r))
                         if wgt > 0.0:

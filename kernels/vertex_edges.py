@@ -24,7 +24,7 @@ from .edges import ArcMixture, Cones, Edges, EdgeView, arc_mixture, arc_point, e
 from .emitters import Emitters, area_emitter_pdf, environment_pdf
 from .geometry import Geometry, face_normal, medium_after, ray_triangle, shading_normal
 from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
-from .media import Media
+from .media import Media, exp3
 from .walk import WALK_REACHED, WALK_SURFACE, walk
 from .phase import phase_eval
 from .sampling import coordinate_system, power_heuristic, to_local
@@ -97,7 +97,7 @@ def nee_share(geo: Geometry, media: Media, em: Emitters, y: wp.vec3, w: wp.vec3,
     Returns (LightHit, rng)."""
     outcome, face, t, m, logw, rng = walk(geo, media, y, w, medium, o_face, 1.0e30, 0, rng)
     hit = no_light()
-    T = wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2]))
+    T = exp3(logw)
     if outcome == WALK_REACHED:
         if em.env >= 0:
             hit.value = wp.cw_mul(T, em.radiance[em.env]) * power_heuristic(environment_pdf(em), pdf_scatter)

@@ -21,7 +21,7 @@ from .bsdf import BSDFs, bsdf_delta_weight, bsdf_eval, bsdf_pdf, bsdf_sample
 from .camera import Camera, camera_ray
 from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
 from .geometry import Geometry, medium_after, ray_triangle, shading_normal
-from .media import Media, albedo_at, sigma_t_at
+from .media import Media, albedo_at, exp3, sigma_t_at
 from .walk import WALK_ESCAPED, WALK_LOG_PRIMAL, WALK_MEDIUM, WalkLog, logged_walk
 from .medium_nee import equiangular_nee, equiangular_span, medium_nee, transmittance
 from .phase import phase_eval, phase_sample
@@ -40,7 +40,7 @@ wp.set_module_options({"max_unroll": GRAD_SEGMENT})
 # Walks one scattering event makes (free flight, next-event transmittance, the equiangular
 # sample's transmittance), and so the WalkRecord slots of one path in one differentiable launch.
 WALKS_PER_EVENT = wp.constant(3)
-WALKS_PER_PATH = wp.constant(3 * GRAD_SEGMENT)
+WALKS_PER_PATH = wp.constant(WALKS_PER_EVENT * GRAD_SEGMENT)
 
 
 @wp.struct
@@ -192,7 +192,7 @@ def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
     if span.medium >= 0:
         ea, rng = equiangular_nee(geo, media, em, log, slot + 2, o, d, span, rng)
         L = L + wp.cw_mul(beta, ea)
-    beta = wp.cw_mul(beta, wp.vec3(wp.exp(logw[0]), wp.exp(logw[1]), wp.exp(logw[2])))
+    beta = wp.cw_mul(beta, exp3(logw))
     wi_view = -d                                   # toward the previous vertex
     show = 1
     if depth == 0 and opt.hide_emitters == 1:

@@ -30,7 +30,7 @@ import warp as wp
 from .autodiff import detach_f, detach_v
 from .constants import MEDIUM_HOMOGENEOUS
 from .geometry import Geometry, face_distance, find_face, medium_after
-from .media import Media, log3, mean3, medium_sigma, sigma_t_at
+from .media import Media, exp3, log3, mean3, medium_sigma, sigma_t_at
 
 # Crossings of index-matched interfaces a walk records in its loop; any later ones are
 # found again after it (nth_crossing), which costs O(k) BVH queries for the k-th.
@@ -99,6 +99,18 @@ WALK_REACHED = wp.constant(3)    # reached t_max unblocked (transmittance mode)
 
 
 @wp.func
+def flight_pdf(media: Media, m: int, length: float, collided: int) -> float:
+    """The detached pdf of a free flight over `length` in homogeneous medium m, one RGB
+    channel chosen uniformly (`homogeneous_flight`): passed, P_d = mean_c exp(-σt_c,d length);
+    collided at the end, p_d = mean_c σt_c,d exp(-σt_c,d length)."""
+    sig_d = detach_v(sigma_t_at(media, m, wp.vec3(0.0)))
+    tr_d = exp3(-sig_d * length)
+    if collided == 1:
+        tr_d = wp.cw_mul(tr_d, sig_d)
+    return mean3(tr_d)
+
+
+@wp.func
 def segment_log_weight(media: Media, m: int, length: float, sampled: int,
                        collided: int):
     """log of the weight of one homogeneous segment of detached `length` (the motion of its
@@ -110,15 +122,9 @@ def segment_log_weight(media: Media, m: int, length: float, sampled: int,
     Heterogeneous segments are weighted inside `walk` by the null-collision loop.
     Returns the log weight (RGB, differentiable in the medium's parameters).
     """
-    x = wp.vec3(0.0)                         # a homogeneous σt does not depend on position
-    logw = -sigma_t_at(media, m, x) * length
+    logw = -sigma_t_at(media, m, wp.vec3(0.0)) * length    # a homogeneous σt does not depend on x
     if sampled == 1:
-        sig_d = detach_v(sigma_t_at(media, m, x))
-        tr_d = wp.vec3(wp.exp(-sig_d[0] * length), wp.exp(-sig_d[1] * length), wp.exp(-sig_d[2] * length))
-        if collided == 1:
-            tr_d = wp.cw_mul(tr_d, sig_d)
-        p_d = wp.max(mean3(tr_d), 1.0e-30)
-        logw = logw - wp.vec3(wp.log(p_d))
+        logw = logw - wp.vec3(wp.log(wp.max(flight_pdf(media, m, length, collided), 1.0e-30)))
     return logw
 
 
