@@ -17,8 +17,10 @@ the parameters (the camera ray from the live frame; a hit at distance t(o, d, li
 triangle) along a fixed direction; a medium vertex at a fixed distance along the ray). The
 kernels carry that dependence along the path: tangents (ẏ_k, ḋ_k) forward, and in reverse a
 sweep back over the path's vertices (kept in per-thread scratch) once the path ends.
-Limitation: after a delta (smooth) BSDF vertex the next direction is taken as fixed in the
-tangent, so motion seen through a moving mirror or glass misses that part.
+After a mirror reflection at a flat smooth face the next direction turns with the ray,
+ḋ' = R ḋ (`mirror_turn`); after a refraction it is held fixed, and so is a moving mirror's
+normal (both named at the call by warp_rte.mirrors.limits). Edges seen in flat mirrors are
+sampled as their reflections, which the host appends to the geometry (warp_rte.mirrors).
 
 Terms
 - Camera (primary) edges: `camera_edge_kernel`. Edges projected to the film, sampled
@@ -44,7 +46,7 @@ from .edges import Cones, Edges
 from .emitters import Emitters
 from .geometry import Geometry
 from .linear import (MODE_FORWARD, MODE_REVERSE, BoundaryOptions, Linear, MovingVertex, Segment,
-                     beta_before_flight, camera_segment, moving_vertex)
+                     beta_before_flight, camera_segment, mirror_turn, moving_vertex)
 from .media import Media
 from .sampling import cdf_index
 from .shadow_volumes import shadow_segment
@@ -134,12 +136,14 @@ def remember(scratch: Scratch, k: int, seg: Segment, v: MovingVertex, g_y: wp.ve
 
 
 @wp.func
-def sweep_back(geo: Geometry, lin: Linear, scratch: Scratch, base: int, n_v: int):
+def sweep_back(geo: Geometry, bsdfs: BSDFs, lin: Linear, scratch: Scratch, base: int, n_v: int):
     """Reverse mode: carries the adjoints of a path's n_v vertices (scratch entries from
-    base on) back to its camera ray. Vertex k is y_k = o_k + t_k d_k with o_k = y_{k-1} and
-    d_k held fixed for k >= 1; the triangles' adjoints go to lin.g_vertices. Returns the
-    adjoints (g_o, g_d) of the camera ray."""
+    base on) back to its camera ray. Vertex k is y_k = o_k + t_k d_k with o_k = y_{k-1};
+    d_k = R d_{k-1} after a mirror reflection (`mirror_turn`), else held fixed for k >= 1.
+    The triangles' adjoints go to lin.g_vertices. Returns the adjoints (g_o, g_d) of the
+    camera ray."""
     g = wp.vec3(0.0)
+    g_dn = wp.vec3(0.0)       # adjoint of the next segment's direction, turned by a mirror
     g_d0 = wp.vec3(0.0)
     for j in range(n_v):
         k = base + n_v - 1 - j
@@ -153,9 +157,14 @@ def sweep_back(geo: Geometry, lin: Linear, scratch: Scratch, base: int, n_v: int
             g_o = g_x
             g_d = scratch.t[k] * g_x
         g_o = g_o + scratch.g_o[k]
-        g_d = g_d + scratch.g_d[k]
+        g_d = g_d + scratch.g_d[k] + g_dn
         g = g_o
         g_d0 = g_d            # kept from the first segment (the camera ray) only
+        g_dn = wp.vec3(0.0)
+        if k > base:
+            n_m, turned = mirror_turn(geo, bsdfs, scratch.face[k - 1], scratch.d[k - 1], scratch.d[k])
+            if turned == 1:
+                g_dn = g_d - 2.0 * wp.dot(n_m, g_d) * n_m     # Rᵀ g_d, R symmetric
     return g, g_d0
 
 
@@ -230,9 +239,14 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
                     g_d = g_d + gd
                 if bopt.mode == MODE_REVERSE:
                     remember(scratch, base + n_v, seg, v, g_y, g_t, g_o, g_d)
-                # the next ray starts at y in a direction held fixed (sampling is detached)
+                # the next ray starts at y in a direction held fixed (sampling is detached),
+                # or turned by a mirror: ḋ' = R ḋ
+                n_m, turned = mirror_turn(geo, bsdfs, wp.where(v.kind == VERTEX_SURFACE, v.face, -1), seg.d, d)
+                d_dot = wp.vec3(0.0)
+                if turned == 1:
+                    d_dot = seg.d_dot - 2.0 * wp.dot(n_m, seg.d_dot) * n_m
                 seg.o_dot = v.y_dot
-                seg.d_dot = wp.vec3(0.0)
+                seg.d_dot = d_dot
                 seg.moving = v.moving
                 n_v = n_v + 1
                 if v.kind == VERTEX_ESCAPED:
@@ -240,7 +254,7 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
         if alive == 1:                 # the scratch was full: the host runs this launch again
             wp.atomic_add(lin.stats, 1, 1)
         if bopt.mode == MODE_REVERSE and n_v > 0:
-            g_o, g_d = sweep_back(geo, lin, scratch, base, n_v)
+            g_o, g_d = sweep_back(geo, bsdfs, lin, scratch, base, n_v)
             camera_ray_adjoint(cam, lin.g_frame, fx, fy, g_o, g_d)
     if bopt.mode == MODE_FORWARD:
         lin.image[tid] = acc / float(bopt.spp)

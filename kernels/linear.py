@@ -13,8 +13,10 @@ its distance along the segment and, forward, its tangent).
 """
 import warp as wp
 
+from .bsdf import BSDFs
 from .camera import Camera, camera_ray
-from .geometry import Geometry, ray_triangle, shading_normal
+from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC
+from .geometry import Geometry, face_normal, ray_triangle, shading_normal
 from .tangents import camera_ray_tangent, hit_tangent
 from .volpath import VERTEX_MEDIUM, VERTEX_SURFACE, Options
 
@@ -126,6 +128,25 @@ def camera_segment(cam: Camera, bopt: BoundaryOptions, lin: Linear, fx: float, f
         seg.d_dot = d_dot
     seg.moving = bopt.cam_moves
     return seg
+
+
+@wp.func
+def mirror_turn(geo: Geometry, bsdfs: BSDFs, face: int, d_in: wp.vec3, d_out: wp.vec3):
+    """(n, 1) if a camera path turned from d_in to d_out by a mirror reflection at `face`, a
+    flat face of a smooth (delta) BSDF: d_out = R d_in, R = I - 2 n nᵀ, so that the next
+    direction moves as ḋ_out = R ḋ_in (the face standing still). Else (_, 0): the next
+    direction was sampled (held fixed), or refracted (held fixed too: warp_rte.mirrors.limits)."""
+    zero = wp.vec3(0.0)
+    if face < 0:
+        return zero, 0
+    s = geo.tri_shape[face]
+    bt = bsdfs.type[geo.shape_bsdf[s]]
+    if (bt != BSDF_CONDUCTOR and bt != BSDF_DIELECTRIC) or geo.shape_smooth[s] == 1:
+        return zero, 0
+    n = face_normal(geo, face)
+    if wp.length(d_in - 2.0 * wp.dot(n, d_in) * n - d_out) > 1.0e-4:
+        return zero, 0
+    return n, 1
 
 
 @wp.func

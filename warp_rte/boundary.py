@@ -24,7 +24,9 @@ from . import kernel_cache
 from .edge_table import build_edge_arrays, build_edge_tree, vertex_range
 from .kernels import boundary as K
 from .kernels.edges import Cones, Edges
+from .kernels.geometry import Geometry
 from .launch import row_chunks, run_tasks
+from .mirrors import MirrorWorld
 from .placement import camera_frame, project, world_vertices
 from .render import make_options
 from .scene import Scene
@@ -225,15 +227,30 @@ class BoundaryTerms:
         self.light_frac = float(light_frac)
         self.W, self.H = int(ds.sensor.width), int(ds.sensor.height)
         self.vertex_moves, self.cam_moves, self.emit_moves = moving_sets(self.scene, ds, params)
-        self.arrays = ds.edge_arrays
-        self.edges = make_edges(self.arrays, self.vertex_moves,
-                                ds.geometry.vertices.numpy().astype(np.float64), ds.faces_np, self.device)
-        self.vmoves_wp = wp.array(self.vertex_moves, dtype=int, device=self.device)
+        self.mirrors = MirrorWorld(ds, ds.geometry.vertices.numpy().astype(np.float64),
+                                   ds.geometry.normals.numpy().astype(np.float64), ds.edge_arrays)
+        self.geometry = self._mirror_geometry() if self.mirrors.active else ds.geometry
+        self.arrays = self.mirrors.arrays
+        moves = self.mirrors.extend(self.vertex_moves, linear=False)
+        self.edges = make_edges(self.arrays, moves, self.mirrors.V, self.mirrors.faces, self.device)
+        self.vmoves_wp = wp.array(moves, dtype=int, device=self.device)
         n_e = len(self.arrays["v0"])
-        self.edge_moves = (self.vertex_moves[self.arrays["v0"]] | self.vertex_moves[self.arrays["v1"]]) \
-            if n_e else np.zeros(0, np.int32)
+        self.edge_moves = (moves[self.arrays["v0"]] | moves[self.arrays["v1"]]) if n_e else np.zeros(0, np.int32)
         self.stats = np.zeros(1, np.int64)
         self.shadows = ShadowTerms(ds, params, self.vertex_moves, self.cam_moves, edge_samples)
+
+    def _mirror_geometry(self) -> Geometry:
+        """The scene's Geometry with the mirror world's vertices, normals and faces
+        (warp_rte.mirrors): the same BVH, whose real vertices and faces come first."""
+        G, dev, mw = self.ds.geometry, self.device, self.mirrors
+        out = Geometry()
+        for name in Geometry.vars:
+            setattr(out, name, getattr(G, name))
+        out.vertices = wp.array(mw.V.astype(np.float32), dtype=wp.vec3, device=dev)
+        out.normals = wp.array(mw.normals.astype(np.float32), dtype=wp.vec3, device=dev)
+        out.indices = wp.array(mw.faces.reshape(-1), dtype=int, device=dev)
+        out.tri_shape = wp.array(mw.tri_shape, dtype=int, device=dev)
+        return out
 
     # ---------------------------------------------------------------- options
     def _bopt(self, mode: int, pixel_begin: int = 0, sample_begin: int = 0) -> K.BoundaryOptions:
@@ -286,10 +303,9 @@ class BoundaryTerms:
         """The candidate edges seen from the camera (`camera_edges`) for the kernel, or None
         if there is none."""
         ds, dev = self.ds, self.device
-        V = ds.geometry.vertices.numpy().astype(np.float64)
         frame = ds.camera.frame.numpy().astype(np.float64)
-        cam_list = camera_edges(self.arrays, V, frame, self.W, self.H, float(ds.sensor.near_clip),
-                                self.edge_moves, self.cam_moves, ds.faces_np, self.arrays["hidden_back"])
+        cam_list = camera_edges(self.arrays, self.mirrors.V, frame, self.W, self.H, float(ds.sensor.near_clip),
+                                self.edge_moves, self.cam_moves, self.mirrors.faces, self.arrays["hidden_back"])
         if cam_list is None:
             return None
         ce = K.CameraEdges()
@@ -319,7 +335,7 @@ class BoundaryTerms:
                              ("g_t", float), ("g_o", wp.vec3), ("g_d", wp.vec3)):
                 setattr(scratch, field, wp.zeros(m, dtype=t, device=dev))
             wp.launch(K.boundary_path_kernel, dim=n, device=dev,
-                      inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
+                      inputs=[self.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
                               self.edges, io.cones, self._linear(io, a, outputs[:4]), sh, scratch])
             if int(outputs[3].numpy()[1]) == 0:
                 return
@@ -335,7 +351,7 @@ class BoundaryTerms:
         bopt = self._bopt(mode, sample_begin=b0)
         a = io.full_adj if io.full_adj is not None else wp.zeros(1, dtype=wp.vec3, device=dev)
         wp.launch(K.camera_edge_kernel, dim=b1 - b0, device=dev,
-                  inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
+                  inputs=[self.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
                           io.camera_edges, self._linear(io, a, outputs[:4])])
 
     def _shadow_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
@@ -360,8 +376,8 @@ class BoundaryTerms:
         ds, dev = self.ds, self.device
         kernel_cache.load(K, dev)      # once, before the threads launch its kernels
         self.shadows.load()
-        nV = len(ds.geometry.vertices)
-        zeros_v = np.zeros((nV, 3), np.float32)
+        nV = len(self.geometry.vertices)
+        zeros_v = np.zeros((len(ds.geometry.vertices), 3), np.float32)
         adj_flat = None if adj is None else np.ascontiguousarray(adj.reshape(-1, 3), np.float32)
         tasks = []
         if self._anything_moves() and self.terms & {"vertex", "surface", "medium", "C", "shadow_vertex", "shadow_volume"} \
@@ -378,7 +394,8 @@ class BoundaryTerms:
             tasks += [("shadow", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
         io = _LaunchInputs(
             cones=self._emitter_spheres(ds.geometry.vertices.numpy().astype(np.float64)),
-            vel=wp.array((vel if vel is not None else zeros_v).astype(np.float32), dtype=wp.vec3, device=dev),
+            vel=wp.array(self.mirrors.extend(vel if vel is not None else zeros_v).astype(np.float32),
+                         dtype=wp.vec3, device=dev),
             cam_vel=wp.array((cam_vel if cam_vel is not None else np.zeros((4, 3))).astype(np.float32),
                              dtype=wp.vec3, device=dev),
             light_vel=light_vel,
@@ -417,7 +434,7 @@ class BoundaryTerms:
                     gL_tot += gL
         if mode == K.MODE_FORWARD:
             return image.reshape(self.H, self.W, 3).astype(np.float32)
-        return gV_tot, gF_tot, gL_tot
+        return self.mirrors.fold(gV_tot), gF_tot, gL_tot
 
     def derivative_image(self, name: str, direction) -> np.ndarray:
         """(H, W, 3): the boundary part of ∂I/∂π · direction."""

@@ -34,6 +34,8 @@ from .kernels.media import Media
 from .kernels.walk import WALK_LOG_OFF, WALK_LOG_PRIMAL, WALK_LOG_READ, WALK_LOG_WRITE, WalkLog, WalkRecord
 from .kernels.volpath import WALKS_PER_PATH, PathStates, PixelCopies, path_forward_kernel, path_segment_kernel
 from .launch import default_threads, row_chunks, run_tasks
+from .mirrors import limits as mirror_limits
+from .piercings import piercing_pairs
 from .render import INT32_MAX, check_film, check_finite_result, check_spp_seed, is_int, make_options
 from .scene import Scene
 from .upload import DeviceScene
@@ -70,22 +72,20 @@ def _check_boundary(scene: Scene, names: Iterable[str], boundary: bool) -> list[
         return []
     geometric = [n for n in names if _is_geometric(scene, n)]
     if geometric:
-        for limit in _limits_hit(scene):
+        for limit in _limits_hit(scene, geometric):
             warnings.warn(f"derivative of {geometric}: {limit}", UserWarning, stacklevel=3)
     return geometric
 
 
-def _limits_hit(scene: Scene) -> list[str]:
-    """What the derivatives of moving geometry still miss in this scene (README, "Not
-    covered"), one sentence each; empty where nothing is missed."""
-    out = []
-    smooth = sorted({sh.bsdf.id for sh in scene.shapes
-                     if sh.bsdf is not None and sh.bsdf.type in ("dielectric", "conductor")})
-    if smooth:
-        out.append(f"edges seen through or in the smooth BSDFs {smooth} (delta vertices) get "
-                   "no boundary term: the motion of a silhouette seen through smooth glass or "
-                   "in a mirror is missing")
-    return out
+def _limits_hit(scene: Scene, geometric: list[str]) -> list[str]:
+    """What the derivatives of the moving geometry `geometric` still miss in this scene
+    (README, "Not covered"), one sentence each; empty where nothing is missed."""
+    index = {id(sh): s for s, sh in enumerate(scene.shapes)}
+    moving = {index[id(obj)] for kind, obj, _ in map(scene.params.entry, geometric) if kind == "shape"}
+    cuts = [f"the shapes {a!r} and {b!r} cut through each other: the line where they meet is no "
+            "mesh edge, and the boundary terms miss its motion, in the image and as seen from moving "
+            "surfaces" for a, b in piercing_pairs(scene)]
+    return mirror_limits(scene, moving) + cuts
 
 
 def _edge_counts(spp: int, sppe: int | None, sppse: int | None, pixels: int) -> tuple[int, int]:
