@@ -23,6 +23,7 @@ normal (both named at the call by warp_rte.mirrors.limits). Edges seen in flat m
 sampled as their reflections, which the host appends to the geometry (warp_rte.mirrors).
 
 Terms
+- Camera edges seen through flat smooth slabs: `camera_slab_kernel` (kernels/refraction.py).
 - Camera (primary) edges: `camera_edge_kernel`. Edges projected to the film, sampled
   uniformly in film length (chosen in proportion to clipped projected length, on the host);
   ΔL from two camera rays at ±eps_px across the projected edge; added to the pixel holding
@@ -42,7 +43,7 @@ import warp as wp
 from .bsdf import BSDFs
 from .camera import Camera, camera_ray
 from .crossings import crossing_terms, surface_end_term
-from .edges import Cones, Edges
+from .edges import Cones, EdgeView, Edges, Slabs
 from .emitters import Emitters
 from .geometry import Geometry
 from .linear import (MODE_FORWARD, MODE_REVERSE, BoundaryOptions, Linear, MovingVertex, Segment,
@@ -51,13 +52,16 @@ from .media import Media
 from .sampling import cdf_index
 from .shadow_volumes import shadow_segment
 from .shadows import SHADOW_VERTEX_SEED, Shadows, shadow_vertex
-from .tangents import camera_ray_adjoint, edge_point_adjoint, edge_point_flow, finite3, hit_adjoint, project_adjoint, project_tangent
+from .refraction import behind_slab, slab_point, slab_turn, slab_turn_adjoint
+from .tangents import (camera_ray_adjoint, edge_point_adjoint, edge_point_flow, finite3, hit_adjoint, project,
+                       project_adjoint, project_tangent)
 from .vertex_edges import edge_vertex, vertex_edges
 from .volpath import (VERTEX_ESCAPED, VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, Options, bounce,
                       primal_log, radiance)
 
 VERTEX_EDGE_SEED = wp.constant(7919)      # offset of the seed of the vertex edge samples' streams
 CAMERA_EDGE_SEED = wp.constant(104729)    # offset of the seed of the camera edge samples' streams
+SLAB_CAMERA_SEED = wp.constant(15485863)  # offset of the seed of the camera slab samples' streams
 
 
 @wp.struct
@@ -84,6 +88,7 @@ class CameraEdges:
     q1: wp.array(dtype=wp.vec2)
     cdf: wp.array(dtype=float)      # inclusive CDF over the segments' film lengths
     total_length: float             # their summed film length (pixels)
+    slabs: Slabs                    # the slabs: a straight view behind one is refracted away
 
 
 @wp.func
@@ -274,6 +279,30 @@ def camera_edge_point(cam: Camera, a: wp.vec3, b: wp.vec3, q: wp.vec2):
     return wp.clamp(-wp.dot(wp.cross(a - oc, w), n) / den, 0.0, 1.0), 1
 
 
+@wp.func
+def film_pixel(cam: Camera, q: wp.vec2) -> int:
+    """The pixel holding film point q, -1 outside the film."""
+    px = int(wp.floor(q[0]))
+    py = int(wp.floor(q[1]))
+    if px < 0 or py < 0 or px >= cam.width or py >= cam.height:
+        return -1
+    return py * cam.width + px
+
+
+@wp.func
+def film_jump(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options, cam: Camera,
+              bopt: BoundaryOptions, q: wp.vec2, nimg: wp.vec2, rng: wp.uint32):
+    """ΔL = L(q - ε n̂) - L(q + ε n̂) across a curve on the film at q, unit normal n̂ = nimg,
+    from two camera rays (ε = bopt.eps_px). Returns (ΔL, rng)."""
+    qm = q - bopt.eps_px * nimg
+    qp = q + bopt.eps_px * nimg
+    om, dm = camera_ray(cam, qm[0], qm[1])
+    op, dp = camera_ray(cam, qp[0], qp[1])
+    Lm, rng = radiance(geo, bsdfs, media, em, opt, om, dm, cam.medium, 0, -1, 1, om, 0.0, rng)
+    Lp, rng = radiance(geo, bsdfs, media, em, opt, op, dp, cam.medium, 0, -1, 1, op, 0.0, rng)
+    return Lm - Lp, rng
+
+
 @wp.kernel(enable_backward=False)
 def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
                        opt: Options, bopt: BoundaryOptions, ce: CameraEdges, lin: Linear):
@@ -291,19 +320,12 @@ def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
     q = qa + wp.randf(rng) * (qb - qa)
     along = qb - qa
     nimg = wp.normalize(wp.vec2(-along[1], along[0]))
-    px = int(wp.floor(q[0]))
-    py = int(wp.floor(q[1]))
-    if px < 0 or py < 0 or px >= cam.width or py >= cam.height:
+    pixel = film_pixel(cam, q)
+    if pixel < 0:
         return
-    pixel = py * cam.width + px
     # W = ΔL across the edge / p(q), p(q) = 1 / (total film length) per sample
-    qm = q - bopt.eps_px * nimg
-    qp = q + bopt.eps_px * nimg
-    om, dm = camera_ray(cam, qm[0], qm[1])
-    op, dp = camera_ray(cam, qp[0], qp[1])
-    Lm, rng = radiance(geo, bsdfs, media, em, opt, om, dm, cam.medium, 0, -1, 1, om, 0.0, rng)
-    Lp, rng = radiance(geo, bsdfs, media, em, opt, op, dp, cam.medium, 0, -1, 1, op, 0.0, rng)
-    W = (Lm - Lp) * (ce.total_length / float(bopt.n_camera))
+    dL, rng = film_jump(geo, bsdfs, media, em, opt, cam, bopt, q, nimg, rng)
+    W = dL * (ce.total_length / float(bopt.n_camera))
     if finite3(W) == 0:
         wp.atomic_add(lin.stats, 0, 1)
         return
@@ -313,6 +335,8 @@ def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
     if ok == 0:
         return
     p = geo.vertices[ia] + t * (geo.vertices[ib] - geo.vertices[ia])
+    if behind_slab(geo, ce.slabs, cam.frame[0], p, -1) == 1:
+        return
     # ℓ = n̂_film · q̇, the film velocity of the edge point across the projected edge
     if bopt.mode == MODE_FORWARD:
         v = project_tangent(cam, lin.cam_vel, p, edge_point_flow(lin.vel, ia, ib, t))
@@ -320,3 +344,56 @@ def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
     else:
         s = wp.dot(lin.adj[pixel], W)
         edge_point_adjoint(lin.g_vertices, ia, ib, t, project_adjoint(cam, lin.g_frame, p, s * nimg))
+
+
+@wp.kernel(enable_backward=False)
+def camera_slab_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
+                       opt: Options, bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear):
+    """Term (B) at the camera through edges.slabs (kernels/refraction.py): one thread per
+    sample from bopt.sample_begin on, bopt.n_camera in all. An edge point seen from the camera's
+    origin through a slab gives the film point q of its direction; ΔL from two camera rays
+    at ±eps_px across the curve's film tangent T = DΠ τ, times ℓ = rot(T)·q̇, with q̇ the
+    film velocity of the direction's unit point o + ω moving at ȯ + ω̇, goes to q's pixel."""
+    i = bopt.sample_begin + wp.tid()
+    rng = wp.rand_init(int(wp.rand_init(bopt.seed + SLAB_CAMERA_SEED, 0)), i)
+    o = cam.frame[0]
+    view = EdgeView()
+    view.y = o
+    view.face = -1
+    view.include_static = bopt.cam_moves
+    view.use_hemi = 0
+    view.hemi_n = wp.vec3(0.0)
+    view.any_edge = 1
+    e, t, sv, pdf, rng = slab_point(geo, edges, view, cones, rng)
+    if sv.ok == -1:
+        wp.atomic_add(lin.stats, 0, 1)
+    if e < 0 or sv.ok != 1 or pdf <= 0.0:
+        return
+    P = o + sv.w
+    q = project(cam, P)
+    if wp.dot(sv.w, cam.frame[3]) <= 0.0:
+        return
+    pixel = film_pixel(cam, q)
+    if pixel < 0:
+        return
+    h = 1.0e-3
+    T = (project(cam, P + h * sv.tau) - project(cam, P - h * sv.tau)) / (2.0 * h)
+    rT = wp.vec2(-T[1], T[0])
+    dL, rng = film_jump(geo, bsdfs, media, em, opt, cam, bopt, q, wp.normalize(rT), rng)
+    W = dL / (float(bopt.n_camera) * pdf)
+    if finite3(W) == 0:
+        wp.atomic_add(lin.stats, 0, 1)
+        return
+    ia = edges.v0[e]
+    ib = edges.v1[e]
+    if bopt.mode == MODE_FORWARD:
+        o_dot = lin.cam_vel[0]
+        w_dot = slab_turn(sv, edge_point_flow(lin.vel, ia, ib, t) - o_dot)
+        q_dot = project_tangent(cam, lin.cam_vel, P, o_dot + w_dot)
+        wp.atomic_add(lin.image, pixel, W * wp.dot(rT, q_dot))
+    else:
+        s = wp.dot(lin.adj[pixel], W)
+        g_P = project_adjoint(cam, lin.g_frame, P, s * rT)
+        g_x = slab_turn_adjoint(sv, g_P)
+        edge_point_adjoint(lin.g_vertices, ia, ib, t, g_x)
+        wp.atomic_add(lin.g_frame, 0, g_P - g_x)

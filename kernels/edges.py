@@ -36,6 +36,18 @@ from .geometry import Geometry, face_normal
 
 
 @wp.struct
+class Slabs:
+    """The flat smooth slabs edges are also seen through, (count,) (kernels/refraction.py,
+    warp_rte.mirrors.flat_slabs): two parallel faces of one smooth dielectric."""
+    count: int
+    n: wp.array(dtype=wp.vec3)      # unit normal of both faces
+    c0: wp.array(dtype=float)       # n·x = c0 and n·x = c1 on the faces, c0 < c1
+    c1: wp.array(dtype=float)
+    eta: wp.array(dtype=float)      # index of refraction inside / outside
+    shape: wp.array(dtype=int)      # the dielectric shape it belongs to
+
+
+@wp.struct
 class Edges:
     count: int
     v0: wp.array(dtype=int)         # (E,) endpoint indices into Geometry.vertices, as face f0 has them
@@ -59,6 +71,7 @@ class Edges:
     node_sin_cone: wp.array(dtype=float)  # half-angle (widened by 1e-3; 1: half-angle >= π/2)
     node_flags: wp.array(dtype=int)   # bit 1: a boundary or see-through crease edge (always a
                                       # candidate); bit 2: a crease of a one-sided opaque shape
+    slabs: Slabs
 
 
 @wp.func(inline=True)
@@ -108,6 +121,8 @@ class EdgeView:
     include_static: int     # 1: static edges count too (y or an area emitter moves)
     use_hemi: int           # 1: one-sided surface, only edges above the plane of hemi_n count
     hemi_n: wp.vec3
+    any_edge: int           # 1: every edge counts, candidate from y or not (seen through a
+                            # slab, the caller tests it from where the shifted ray starts)
 
 
 @wp.struct
@@ -138,8 +153,9 @@ def edge_weight(geo: Geometry, edges: Edges, e: int, view: EdgeView) -> float:
         return 0.0
     if view.face >= 0 and (edges.f0[e] == view.face or edges.f1[e] == view.face):
         return 0.0
-    if edge_candidate(geo, edges, e, view.y) == 0:
-        return 0.0
+    if view.any_edge == 0:
+        if edge_candidate(geo, edges, e, view.y) == 0:
+            return 0.0
     a, b = edge_endpoints(geo, edges, e)
     if view.use_hemi == 1:
         if wp.dot(a - view.y, view.hemi_n) <= 0.0 and wp.dot(b - view.y, view.hemi_n) <= 0.0:
@@ -295,7 +311,7 @@ def node_counts(edges: Edges, view: EdgeView, cones: Cones, light: int, n: int) 
             + wp.abs(nh[2]) * half[2]
         if top <= 0.0:
             return wp.vec2i(0, 0)
-    if node_sees_no_jump(edges, n, view.y, lo, hi) == 1:
+    if view.any_edge == 0 and node_sees_no_jump(edges, n, view.y, lo, hi) == 1:
         return wp.vec2i(0, 0)
     lit = int(0)
     if light == 1 and edges.node_child[n] < 0:     # only a leaf's is used

@@ -59,7 +59,8 @@ class Linear:
     image: wp.array(dtype=wp.vec3)        # forward: ∂I/∂π·direction, pixels as for adj
     g_vertices: wp.array(dtype=wp.vec3)   # (V,) reverse: ∂loss/∂(world vertices)
     g_frame: wp.array(dtype=wp.vec3)      # (4,) reverse: ∂loss/∂(camera frame)
-    stats: wp.array(dtype=int)            # (2,) [0] samples dropped for a non-finite weight,
+    stats: wp.array(dtype=int)            # (2,) [0] samples dropped for a non-finite weight (or an
+                                          # unsettled slab solve, kernels/refraction.py),
                                           # [1] paths longer than the scratch (reverse)
 
 

@@ -27,6 +27,7 @@ from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
 from .media import Media, exp3
 from .walk import WALK_REACHED, WALK_SURFACE, walk
 from .phase import phase_eval
+from .refraction import behind_slab, slab_point
 from .sampling import coordinate_system, power_heuristic, to_local
 from .tangents import edge_point_adjoint, edge_point_flow, finite3, light_flow, light_flow_adjoint
 from .volpath import VERTEX_SURFACE, Options, radiance
@@ -165,6 +166,7 @@ def edge_vertex(geo: Geometry, bsdfs: BSDFs, media: Media, opt: Options, v: Movi
     view.include_static = include_static
     view.use_hemi = 0
     view.hemi_n = wp.vec3(0.0)
+    view.any_edge = 0
     if v.kind == VERTEX_SURFACE:
         b = geo.shape_bsdf[geo.tri_shape[v.face]]
         bt = bsdfs.type[b]
@@ -242,6 +244,8 @@ def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
     f, pdf_c = scatter_value(bsdfs, media, ev, w)
     if not (f[0] + f[1] + f[2] > 0.0 and r > 0.0):
         return zero, zero, rng
+    if behind_slab(geo, edges.slabs, ev.y, a + t * (b - a), ev.face) == 1:
+        return zero, zero, rng
     # the two side paths, at ω ∓ εN̂, with the MIS state of a BSDF/phase sample from y
     w_m = wp.normalize(w - bopt.eps * nn)
     w_p = wp.normalize(w + bopt.eps * nn)
@@ -282,10 +286,52 @@ def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
 
 
 @wp.func
+def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
+                bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear, ev: EdgeVertex,
+                rng: wp.uint32):
+    """One edge sample of term (B) at ev.y seen through a slab (kernels/refraction.py):
+        W ℓ = β f / p_len · [L(ω - εN̂) - L(ω + εN̂)] · (ṗ - ẏ)·(ω × ê) / det F.
+    No NEE share: a light sample from y stops at the slab's smooth dielectric.
+    Returns (forward: W ℓ (RGB), reverse: the adjoint of y, rng)."""
+    zero = wp.vec3(0.0)
+    view = ev.view
+    view.any_edge = 1
+    view.use_hemi = 0              # f = 0 below the surface; the shift can lift an edge above it
+    e, t, sv, pdf, rng = slab_point(geo, edges, view, cones, rng)
+    if sv.ok == -1:
+        wp.atomic_add(lin.stats, 0, 1)
+    if e < 0 or sv.ok != 1 or pdf <= 0.0:
+        return zero, zero, rng
+    f, pdf_c = scatter_value(bsdfs, media, ev, sv.w)
+    if not (f[0] + f[1] + f[2] > 0.0):
+        return zero, zero, rng
+    w_m = wp.normalize(sv.w - bopt.eps * sv.n_side)
+    w_p = wp.normalize(sv.w + bopt.eps * sv.n_side)
+    med_m, pdf_m = side_start(geo, bsdfs, media, ev, w_m)
+    med_p, pdf_p = side_start(geo, bsdfs, media, ev, w_p)
+    L_m, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w_m, med_m, ev.depth + 1, ev.face, 0, ev.y, pdf_m, rng)
+    L_p, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w_p, med_p, ev.depth + 1, ev.face, 0, ev.y, pdf_p, rng)
+    W = wp.cw_mul(wp.cw_mul(ev.beta, f), L_m - L_p) * (1.0 / (float(bopt.edge_samples) * pdf))
+    if finite3(W) == 0:
+        wp.atomic_add(lin.stats, 0, 1)
+        return zero, zero, rng
+    a, b = edge_endpoints(geo, edges, e)
+    u = wp.cross(sv.w, wp.normalize(b - a)) / sv.det
+    v0 = edges.v0[e]
+    v1 = edges.v1[e]
+    if bopt.mode == MODE_FORWARD:
+        return W * wp.dot(edge_point_flow(lin.vel, v0, v1, t) - ev.y_dot, u), zero, rng
+    s = wp.dot(ev.adj, W)
+    edge_point_adjoint(lin.g_vertices, v0, v1, t, s * u)
+    return zero, -s * u, rng
+
+
+@wp.func
 def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
                  bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear, ev: EdgeVertex,
                  rng: wp.uint32):
-    """Term (B) at the path vertex ev.y (docs/estimator.md §3.3), bopt.edge_samples samples.
+    """Term (B) at the path vertex ev.y (docs/estimator.md §3.3), bopt.edge_samples samples,
+    and as many again through the slabs (slab_sample) where the scene has any.
 
     Forward mode: returns Σ W ℓ (RGB) for the velocities lin.vel and ẏ = ev.y_dot.
     Reverse mode: adds s ∂ℓ/∂(edge, light vertices) to lin.g_vertices, s = ev.adj·W, and
@@ -294,10 +340,14 @@ def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: O
     contrib = wp.vec3(0.0)
     g_y = wp.vec3(0.0)
     mix = arc_mixture(geo, edges, ev.view, cones, bopt.light_frac)
-    if mix.total <= 0.0:
-        return contrib, g_y, rng
-    for m in range(bopt.edge_samples):
-        c, g, rng = edge_sample(geo, bsdfs, media, em, opt, bopt, edges, cones, lin, ev, mix, rng)
-        contrib = contrib + c
-        g_y = g_y + g
+    if mix.total > 0.0:
+        for m in range(bopt.edge_samples):
+            c, g, rng = edge_sample(geo, bsdfs, media, em, opt, bopt, edges, cones, lin, ev, mix, rng)
+            contrib = contrib + c
+            g_y = g_y + g
+    if edges.slabs.count > 0:
+        for m in range(bopt.edge_samples):
+            c, g, rng = slab_sample(geo, bsdfs, media, em, opt, bopt, edges, cones, lin, ev, rng)
+            contrib = contrib + c
+            g_y = g_y + g
     return contrib, g_y, rng

@@ -1,4 +1,5 @@
-"""Silhouettes seen in flat smooth mirrors (warp_rte.mirrors, docs/mirrors.md).
+"""Silhouettes seen in flat smooth mirrors and through flat slabs of smooth glass
+(warp_rte.mirrors, kernels/refraction.py, docs/mirrors.md).
 
 What is compared: our derivative images against our own central finite differences of the
 render (h = 1e-3, common random numbers: the same seed on both sides), with the tile and
@@ -90,6 +91,57 @@ def test_gradient_equals_adjoint_weighted_derivative_image_in_a_mirror(name, dir
                       rtol=1e-4, atol=1e-5), name
 
 
+def slab_scene(res=32):
+    """The box behind a 3 x 2.4 pane of glass (IOR 1.5) 0.4 thick, turned 30° about z, so
+    that the view through it is shifted by about 1.5 pixels."""
+    return wr.load_dict({
+        "type": "scene", "integrator": {"type": "path", "max_depth": 6},
+        "camera": {"type": "perspective", "fov": 30,
+                   "to_world": {"lookat": {"origin": [0.3, -3.0, 0.7], "target": [0.0, 1.0, 0.5], "up": [0, 0, 1]}},
+                   "film": {"type": "hdrfilm", "width": res, "height": res}},
+        "pane": {"type": "cube", "to_world": [{"scale": [1.5, 0.2, 1.2]}, {"rotate": {"axis": [0, 0, 1], "angle": 30}},
+                                              {"translate": [-0.2, -0.5, 0.5]}],
+                 "bsdf": {"type": "dielectric", "int_ior": 1.5}},
+        "box": {"type": "cube", "to_world": [{"scale": [0.2, 0.2, 0.25]}, {"translate": [0.0, 0.8, 0.5]}],
+                "bsdf": {"type": "diffuse", "reflectance": 0.2}},
+        "sky": {"type": "constant", "radiance": 1.0}})
+
+
+def test_box_seen_through_a_glass_slab_matches_finite_differences(monkeypatch):
+    """The box translating along x behind a thick, turned pane: its silhouette is seen
+    through the slab's two faces, shifted sideways. Measured at 32 + 32 seeds: image sum
+    within 2.8σ, every tile within 2.6σ; without the slab terms (the straight view only)
+    tiles are off by up to 53σ, and the interior term alone by 54σ."""
+    scene = slab_scene()
+    d = (1.0, 0.0, 0.0)
+    fd = fd_images(scene, "box.translate", d, 1e-3, 512, range(1000, 1032))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")       # the pane's rim and reflections are not covered
+        ours = our_images(scene, "box.translate", d, range(32), spp=32, sppe=32, sppse=32)
+        assert_agrees(ours, fd, "box.translate behind a slab")
+        interior = our_images(scene, "box.translate", d, range(4), boundary=False, spp=8)
+        assert_disagrees(interior, fd, "box.translate behind a slab, boundary=False")
+        monkeypatch.setattr(mirrors, "flat_slabs", lambda scene, V: [])
+        plain = our_images(scene, "box.translate", d, range(8), spp=32, sppe=32, sppse=32)
+    assert_disagrees(plain, fd, "box.translate behind a slab, no slab terms")
+
+
+@pytest.mark.parametrize("name,direction", [("box.translate", (1.0, 0.4, -0.3)),
+                                            ("camera.rotate", (0.3, -0.2, 0.5)),
+                                            ("camera.translate", (0.2, 0.5, -0.1))])
+def test_gradient_equals_adjoint_weighted_derivative_image_through_a_slab(name, direction):
+    """The slab terms' reverse forms (camera_slab_kernel, slab_sample) against their
+    forward forms, on the same samples: gradient · v = Σ adjoint · derivative_image."""
+    scene = slab_scene(16)
+    adj = np.random.default_rng(5).random((16, 16, 3)).astype(np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = wr.gradient(scene, adj, [name], spp=2, seed=3)[name]
+        img = wr.derivative_image(scene, name, direction=direction, spp=2, seed=3)
+    assert np.isclose(float(np.sum(np.asarray(g) * np.asarray(direction))), float(np.sum(adj * img)),
+                      rtol=1e-4, atol=1e-5), name
+
+
 def _warnings(scene, name):
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
@@ -97,20 +149,23 @@ def _warnings(scene, name):
     return [str(x.message) for x in w if issubclass(x.category, UserWarning)]
 
 
-def test_what_mirrors_still_miss_is_named_at_the_call():
+def test_what_mirrors_and_slabs_still_miss_is_named_at_the_call():
     """A still, flat mirror is covered: no warning. What is not is named by the call that
-    meets it: refraction by a smooth dielectric, a smooth shape that is not flat, two flat
-    mirrors (reflections of reflections), and a mirror that moves."""
+    meets it: refraction by a single flat face, a smooth shape that is neither flat nor a
+    slab, the other views through a slab's shape, two mirrors (reflections of
+    reflections), and a mirror that moves."""
     assert _warnings(mirror_scene(8), "box.translate") == []
     glass = _warnings(mirror_scene(8, bsdf={"type": "dielectric"}), "box.translate")
-    assert len(glass) == 1 and "refracted by" in glass[0] and "'mirror'" in glass[0]
+    assert len(glass) == 1 and "one refracting face" in glass[0] and "'mirror'" in glass[0]
     ball = {"ball": {"type": "sphere", "radius": 0.2, "center": [-0.5, 0.3, 0.4], "bsdf": {"type": "conductor"}}}
     curved = _warnings(mirror_scene(8, extra=ball), "box.translate")
-    assert len(curved) == 1 and "not flat" in curved[0] and "'ball'" in curved[0]
+    assert len(curved) == 1 and "neither flat nor slabs" in curved[0] and "'ball'" in curved[0]
+    pane = _warnings(slab_scene(8), "box.translate")
+    assert len(pane) == 1 and "only those through two parallel faces" in pane[0] and "'pane'" in pane[0]
     second = {"mirror2": {"type": "rectangle", "to_world": [{"rotate": {"axis": [0, 1, 0], "angle": 90}},
                                                             {"translate": [1.5, 0.0, 0.8]}],
                           "bsdf": {"type": "conductor"}}}
     two = _warnings(mirror_scene(8, extra=second), "box.translate")
-    assert len(two) == 1 and "two or more reflections" in two[0]
+    assert len(two) == 1 and "more than one of the mirrors and slabs" in two[0]
     moving = _warnings(mirror_scene(8), "mirror.translate")
     assert len(moving) == 1 and "move" in moving[0] and "'mirror'" in moving[0]

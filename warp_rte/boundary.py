@@ -23,10 +23,10 @@ import warp as wp
 from . import kernel_cache
 from .edge_table import build_edge_arrays, build_edge_tree, vertex_range
 from .kernels import boundary as K
-from .kernels.edges import Cones, Edges
+from .kernels.edges import Cones, Edges, Slabs
 from .kernels.geometry import Geometry
 from .launch import row_chunks, run_tasks
-from .mirrors import MirrorWorld
+from .mirrors import MirrorWorld, Slab
 from .placement import camera_frame, project, world_vertices
 from .render import make_options
 from .scene import Scene
@@ -48,10 +48,10 @@ SCRATCH_VERTICES = 32     # path vertices a thread keeps in reverse mode at firs
 LIGHT_FRAC = 0.8          # share of vertex edge samples guided toward the area emitters
 
 def make_edges(arrays: dict[str, np.ndarray], vertex_moves: np.ndarray, V: np.ndarray, faces: np.ndarray,
-               device: str) -> Edges:
-    """The kernels' Edges: the table `arrays`, which edges move (vertex_moves (V,)), and the
+               device: str, slabs=()) -> Edges:
+    """The kernels' Edges: the table `arrays`, which edges move (vertex_moves (V,)), the
     edge tree built from the world vertex positions V (V, 3) and triangles faces (F, 3)
-    at the current pose."""
+    at the current pose, and the slabs they are also seen through (warp_rte.mirrors.Slab)."""
     E = Edges()
     n = len(arrays["v0"])
     E.count = n
@@ -66,6 +66,14 @@ def make_edges(arrays: dict[str, np.ndarray], vertex_moves: np.ndarray, V: np.nd
     for k in ("node_lo", "node_hi", "node_axis"):
         setattr(E, k, wp.array(tree[k].astype(np.float32), dtype=wp.vec3, device=device))
     E.node_sin_cone = wp.array(tree["node_sin_cone"].astype(np.float32), dtype=float, device=device)
+    S = Slabs()
+    S.count = len(slabs)
+    rows = list(slabs) or [Slab(-1, np.array([0.0, 0.0, 1.0]), 0.0, 0.0, 1.0)]
+    S.n = wp.array(np.array([sl.n for sl in rows], np.float32), dtype=wp.vec3, device=device)
+    for k in ("c0", "c1", "eta"):
+        setattr(S, k, wp.array(np.array([getattr(sl, k) for sl in rows], np.float32), dtype=float, device=device))
+    S.shape = wp.array(np.array([sl.shape for sl in rows], np.int32), dtype=int, device=device)
+    E.slabs = S
     return E
 
 
@@ -205,6 +213,8 @@ class BoundaryTerms:
 
     sppe: camera edge samples per pixel (sppe · W · H in all); sppse: camera paths per pixel
     whose vertices sample edges (and term (C)); edge_samples: edge samples per vertex.
+    Edges seen in flat mirrors and through flat slabs of smooth glass come with "camera"
+    and "vertex" (warp_rte.mirrors, kernels/refraction.py).
     terms: any of "camera", "vertex" (= "surface" + "medium": term (B) at surface and at
     medium vertices), "C"; for measuring what each part is worth. The shadow lines of
     point and spot lights (warp_rte.shadows) come with "camera" and "vertex", or alone as
@@ -232,7 +242,8 @@ class BoundaryTerms:
         self.geometry = self._mirror_geometry() if self.mirrors.active else ds.geometry
         self.arrays = self.mirrors.arrays
         moves = self.mirrors.extend(self.vertex_moves, linear=False)
-        self.edges = make_edges(self.arrays, moves, self.mirrors.V, self.mirrors.faces, self.device)
+        self.edges = make_edges(self.arrays, moves, self.mirrors.V, self.mirrors.faces, self.device,
+                                self.mirrors.slabs)
         self.vmoves_wp = wp.array(moves, dtype=int, device=self.device)
         n_e = len(self.arrays["v0"])
         self.edge_moves = (moves[self.arrays["v0"]] | moves[self.arrays["v1"]]) if n_e else np.zeros(0, np.int32)
@@ -312,6 +323,7 @@ class BoundaryTerms:
         ce.v0, ce.v1, ce.q0, ce.q1, ce.cdf = (wp.array(a, dtype=t, device=dev) for a, t in
                                               zip(cam_list[:5], (int, int, wp.vec2, wp.vec2, float)))
         ce.total_length = cam_list[5]
+        ce.slabs = self.edges.slabs
         return ce
 
     def _path_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
@@ -343,16 +355,19 @@ class BoundaryTerms:
             for buf in outputs[1:]:
                 buf.zero_()
 
-    def _camera_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
-        """camera_edge_kernel over camera edge samples [b0, b1) into outputs (image, gV, gF, stats,
-        light adjoints (unused))."""
+    def _camera_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list,
+                      through_slabs: bool = False) -> None:
+        """camera_edge_kernel (or, through_slabs, camera_slab_kernel) over camera samples
+        [b0, b1) into outputs (image, gV, gF, stats, light adjoints (unused))."""
         ds, dev = self.ds, self.device
         opt = make_options(self.scene, 1, self.seed, 0)
         bopt = self._bopt(mode, sample_begin=b0)
         a = io.full_adj if io.full_adj is not None else wp.zeros(1, dtype=wp.vec3, device=dev)
-        wp.launch(K.camera_edge_kernel, dim=b1 - b0, device=dev,
-                  inputs=[self.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
-                          io.camera_edges, self._linear(io, a, outputs[:4])])
+        kernel, table = ((K.camera_slab_kernel, [self.edges, io.cones]) if through_slabs
+                         else (K.camera_edge_kernel, [io.camera_edges]))
+        wp.launch(kernel, dim=b1 - b0, device=dev,
+                  inputs=[self.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt, *table,
+                          self._linear(io, a, outputs[:4])])
 
     def _shadow_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
         """warp_rte.shadows' camera term over samples [b0, b1) into outputs (image, gV, gF,
@@ -389,6 +404,9 @@ class BoundaryTerms:
             if cam_table is not None:
                 n_cam = self.sppe * self.W * self.H
                 tasks += [("camera", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
+        if self._anything_moves() and "camera" in self.terms and self.sppe > 0 and self.mirrors.slabs:
+            n_cam = self.sppe * self.W * self.H
+            tasks += [("slab", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
         if self.shadows.active and self.terms & {"camera", "shadow_camera"} and self.sppe > 0:
             n_cam = self.sppe * self.W * self.H
             tasks += [("shadow", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
@@ -408,8 +426,11 @@ class BoundaryTerms:
             outputs = [wp.zeros(b1 - b0 if kind == "path" else self.H * self.W, dtype=wp.vec3, device=dev),
                        wp.zeros(nV, dtype=wp.vec3, device=dev), wp.zeros(4, dtype=wp.vec3, device=dev),
                        wp.zeros(2, dtype=int, device=dev), None]
-            {"path": self._path_chunk, "camera": self._camera_chunk,
-             "shadow": self._shadow_chunk}[kind](mode, b0, b1, io, outputs)
+            if kind == "slab":
+                self._camera_chunk(mode, b0, b1, io, outputs, through_slabs=True)
+            else:
+                {"path": self._path_chunk, "camera": self._camera_chunk,
+                 "shadow": self._shadow_chunk}[kind](mode, b0, b1, io, outputs)
             out, gV, gF, st, gL = outputs
             rev = mode == K.MODE_REVERSE
             return (None if rev else out.numpy(), gV.numpy() if rev else None, gF.numpy() if rev else None,

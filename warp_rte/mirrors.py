@@ -75,6 +75,43 @@ def flat_planes(scene, V: np.ndarray) -> tuple[list[Plane], list[int]]:
     return planes, curved
 
 
+@dataclass
+class Slab:
+    shape: int             # index of the smooth dielectric
+    n: np.ndarray          # (3,) unit normal of both faces
+    c0: float              # n·x = c0 and n·x = c1 on them, c0 < c1
+    c1: float
+    eta: float             # index of refraction inside / outside
+
+
+def flat_slabs(scene, V: np.ndarray) -> list[Slab]:
+    """The slabs of the smooth dielectrics at the world positions V (V, 3): each pair of
+    their face planes with opposite normals (a pane's front and back, a glass box's
+    opposite faces), through which term (B) follows the refracted view
+    (kernels/refraction.py)."""
+    scale = max(float(np.max(np.abs(V))) if len(V) else 1.0, 1e-30)
+    starts = np.cumsum([0] + [len(sh.vertex_positions) for sh in scene.shapes])
+    out = []
+    for s in smooth_shapes(scene):
+        sh = scene.shapes[s]
+        if sh.bsdf.type != "dielectric":
+            continue
+        tri = V[np.asarray(sh.faces, np.int64) + starts[s]]
+        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        ln = np.linalg.norm(fn, axis=1)
+        planes: list[tuple[np.ndarray, float]] = []
+        for n, t in zip(fn[ln > 0] / ln[ln > 0, None], tri[ln > 0]):
+            c = float(np.mean(t @ n))
+            if not any(float(n @ m) > 1.0 - 1e-6 and abs(c - d) <= 1e-6 * scale for m, d in planes):
+                planes.append((n, c))
+        for i, (n, c) in enumerate(planes):
+            for m, d in planes[i + 1:]:
+                if float(n @ m) < -1.0 + 1e-6 and abs(c + d) > 1e-6 * scale:
+                    lo, hi = sorted((c, -d))
+                    out.append(Slab(s, n, lo, hi, float(sh.bsdf.eta)))
+    return out
+
+
 class MirrorWorld:
     """The real scene's vertices, faces and edge table, followed by one reflected copy per
     flat smooth shape's plane (module docstring).
@@ -86,6 +123,7 @@ class MirrorWorld:
 
     def __init__(self, ds, V: np.ndarray, normals: np.ndarray, arrays: dict[str, np.ndarray]):
         self.planes, _ = flat_planes(ds.scene, V)
+        self.slabs = flat_slabs(ds.scene, V)
         V0, F0 = len(V), len(ds.faces_np)
         self.V0 = V0
         Vs, Ns, Fs, Ts = [V], [normals], [ds.faces_np], [ds.tri_shape_np]
@@ -142,20 +180,30 @@ def limits(scene, moving_shapes: set[int]) -> list[str]:
     sentence each (README, "Not covered"); moving_shapes: the indices of the shapes that
     move."""
     out = []
-    planes, curved = flat_planes(scene, world_vertices(scene)[0]) if scene.shapes else ([], [])
+    V = world_vertices(scene)[0] if scene.shapes else np.zeros((0, 3))
+    planes, others = flat_planes(scene, V) if scene.shapes else ([], [])
+    slabs = flat_slabs(scene, V) if scene.shapes else []
     ids = (lambda idx: sorted({scene.shapes[s].id for s in idx}))
+    is_glass = (lambda s: scene.shapes[s].bsdf.type == "dielectric")
+    flat_glass = [p.shape for p in planes if is_glass(p.shape)]
+    slab_glass = sorted({sl.shape for sl in slabs})
+    curved = [s for s in others if s not in slab_glass]
     if curved:
-        out.append(f"edges seen in or through the smooth shapes {ids(curved)}, which are not flat, get "
-                   "no boundary term (of smooth shapes, only flat mirrors are covered)")
-    glass = [s for s in smooth_shapes(scene) if scene.shapes[s].bsdf.type == "dielectric"]
-    if glass:
-        out.append(f"edges seen through (refracted by) the smooth dielectrics {ids(glass)} get no "
-                   "boundary term; their reflections are covered where the shape is flat")
-    if len(planes) > 1:
-        out.append(f"edges seen after two or more reflections (between the flat smooth shapes "
-                   f"{ids(p.shape for p in planes)}) get no boundary term")
-    moving = [p.shape for p in planes if p.shape in moving_shapes]
+        out.append(f"edges seen in or through the smooth shapes {ids(curved)}, which are neither flat nor "
+                   "slabs, get no boundary term")
+    if flat_glass:
+        out.append(f"edges seen through the flat smooth dielectrics {ids(flat_glass)} (one refracting "
+                   "face) get no boundary term; their reflections are covered")
+    if slab_glass:
+        out.append(f"of the views through the smooth dielectrics {ids(slab_glass)}, only those through "
+                   "two parallel faces (a slab) are covered: their reflections, views through faces that "
+                   "are not parallel, and views from inside get no boundary term")
+    chain = [p.shape for p in planes] + slab_glass
+    if len(chain) > 1:
+        out.append(f"edges seen through or in more than one of the mirrors and slabs {ids(chain)} in a "
+                   "row get no boundary term")
+    moving = [s for s in chain if s in moving_shapes]
     if moving:
-        out.append(f"the smooth shapes {ids(moving)} move: what is seen in them is not moved with "
-                   "their own motion")
+        out.append(f"the smooth shapes {ids(moving)} move: what is seen in or through them is not moved "
+                   "with their own motion")
     return out
