@@ -43,7 +43,7 @@ import warp as wp
 from .bsdf import BSDFs
 from .camera import Camera, camera_ray
 from .crossings import crossing_terms, surface_end_term
-from .edges import Cones, EdgeView, Edges, Slabs
+from .edges import Cones, EdgeView, Edges
 from .emitters import Emitters
 from .geometry import Geometry
 from .linear import (MODE_FORWARD, MODE_REVERSE, BoundaryOptions, Linear, MovingVertex, Segment,
@@ -52,7 +52,7 @@ from .media import Media
 from .sampling import cdf_index
 from .shadow_volumes import shadow_segment
 from .shadows import SHADOW_VERTEX_SEED, Shadows, shadow_vertex
-from .refraction import behind_slab, slab_point, slab_turn, slab_turn_adjoint
+from .refraction import Slabs, behind_slab, slab_point, slab_turn, slab_turn_adjoint
 from .tangents import (camera_ray_adjoint, edge_point_adjoint, edge_point_flow, finite3, hit_adjoint, project,
                        project_adjoint, project_tangent)
 from .vertex_edges import edge_vertex, vertex_edges
@@ -93,7 +93,7 @@ class CameraEdges:
 
 @wp.func
 def vertex_terms(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                 bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear, seg: Segment,
+                 bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones, lin: Linear, seg: Segment,
                  v: MovingVertex, rng: wp.uint32):
     """The terms of one camera path segment seg and of the vertex v at its end: (C) at the
     interfaces it crossed and at its moving end on a surface, (B) at v. Returns (forward:
@@ -118,7 +118,7 @@ def vertex_terms(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: O
         include_static = wp.where(v.moving == 1 or bopt.emitters_move == 1, 1, 0)
         ev, has_edges = edge_vertex(geo, bsdfs, media, opt, v, -seg.d, include_static)
         if has_edges == 1:
-            c, g_y, rng = vertex_edges(geo, bsdfs, media, em, opt, bopt, edges, cones, lin, ev, rng)
+            c, g_y, rng = vertex_edges(geo, bsdfs, media, em, opt, bopt, edges, sl, cones, lin, ev, rng)
             contrib = contrib + c
     return contrib, g_y, g_t, g_o, g_d, rng
 
@@ -178,8 +178,8 @@ def sweep_back(geo: Geometry, bsdfs: BSDFs, lin: Linear, scratch: Scratch, base:
 
 @wp.kernel(enable_backward=False)
 def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
-                         opt: Options, bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear,
-                         sh: Shadows, scratch: Scratch):
+                         opt: Options, bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones,
+                         lin: Linear, sh: Shadows, scratch: Scratch):
     """Terms (B) at path vertices and (C), `bopt.spp` camera paths per pixel.
 
     One thread per pixel from bopt.pixel_begin on; lin.adj and lin.image hold this
@@ -227,8 +227,8 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
                 v = moving_vertex(geo, lin, bopt.mode, seg, v_kind, v_pos, v_beta, v_medium, v_face, v_depth, adj)
                 # the vertex's own random stream, so that its terms leave the path's alone
                 rng_b = wp.rand_init(int(wp.rand_init(int(wp.rand_init(bopt.seed + VERTEX_EDGE_SEED, pixel)), s)), n_v)
-                c, g_y, g_t, g_o, g_d, rng_b = vertex_terms(geo, bsdfs, media, em, opt, bopt, edges, cones, lin,
-                                                            seg, v, rng_b)
+                c, g_y, g_t, g_o, g_d, rng_b = vertex_terms(geo, bsdfs, media, em, opt, bopt, edges, sl, cones,
+                                                            lin, seg, v, rng_b)
                 acc = acc + c
                 # the shadow lines of point and spot lights seen from the vertex, and their
                 # wedges crossed by the segment (kernels/shadow_volumes.py)
@@ -335,8 +335,9 @@ def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
     if ok == 0:
         return
     p = geo.vertices[ia] + t * (geo.vertices[ib] - geo.vertices[ia])
-    if behind_slab(geo, ce.slabs, cam.frame[0], p, -1) == 1:
-        return
+    if ce.slabs.count > 0:
+        if behind_slab(geo, ce.slabs, cam.frame[0], p, -1) == 1:
+            return
     # ℓ = n̂_film · q̇, the film velocity of the edge point across the projected edge
     if bopt.mode == MODE_FORWARD:
         v = project_tangent(cam, lin.cam_vel, p, edge_point_flow(lin.vel, ia, ib, t))
@@ -348,8 +349,9 @@ def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
 
 @wp.kernel(enable_backward=False)
 def camera_slab_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
-                       opt: Options, bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear):
-    """Term (B) at the camera through edges.slabs (kernels/refraction.py): one thread per
+                       opt: Options, bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones,
+                       lin: Linear):
+    """Term (B) at the camera through the slabs sl (kernels/refraction.py): one thread per
     sample from bopt.sample_begin on, bopt.n_camera in all. An edge point seen from the camera's
     origin through a slab gives the film point q of its direction; ΔL from two camera rays
     at ±eps_px across the curve's film tangent T = DΠ τ, times ℓ = rot(T)·q̇, with q̇ the
@@ -364,7 +366,7 @@ def camera_slab_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
     view.use_hemi = 0
     view.hemi_n = wp.vec3(0.0)
     view.any_edge = 1
-    e, t, sv, pdf, rng = slab_point(geo, edges, view, cones, rng)
+    e, t, sv, pdf, rng = slab_point(geo, edges, sl, view, cones, rng)
     if sv.ok == -1:
         wp.atomic_add(lin.stats, 0, 1)
     if e < 0 or sv.ok != 1 or pdf <= 0.0:

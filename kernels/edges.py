@@ -36,18 +36,6 @@ from .geometry import Geometry, face_normal
 
 
 @wp.struct
-class Slabs:
-    """The flat smooth slabs edges are also seen through, (count,) (kernels/refraction.py,
-    warp_rte.mirrors.flat_slabs): two parallel faces of one smooth dielectric."""
-    count: int
-    n: wp.array(dtype=wp.vec3)      # unit normal of both faces
-    c0: wp.array(dtype=float)       # n·x = c0 and n·x = c1 on the faces, c0 < c1
-    c1: wp.array(dtype=float)
-    eta: wp.array(dtype=float)      # index of refraction inside / outside
-    shape: wp.array(dtype=int)      # the dielectric shape it belongs to
-
-
-@wp.struct
 class Edges:
     count: int
     v0: wp.array(dtype=int)         # (E,) endpoint indices into Geometry.vertices, as face f0 has them
@@ -71,7 +59,6 @@ class Edges:
     node_sin_cone: wp.array(dtype=float)  # half-angle (widened by 1e-3; 1: half-angle >= π/2)
     node_flags: wp.array(dtype=int)   # bit 1: a boundary or see-through crease edge (always a
                                       # candidate); bit 2: a crease of a one-sided opaque shape
-    slabs: Slabs
 
 
 @wp.func(inline=True)

@@ -21,10 +21,22 @@ where the edge is a candidate from the shifted line's origin y + s(ω).
 """
 import warp as wp
 
-from .edges import Cones, EdgeView, Edges, Slabs, arc_mixture, arc_point, edge_candidate, edge_endpoints, sample_arc
+from .edges import Cones, EdgeView, Edges, arc_mixture, arc_point, edge_candidate, edge_endpoints, sample_arc
 from .geometry import Geometry, find_face
 
 SLAB_ITERATIONS = wp.constant(32)          # fixed-point steps of slab_solve (a thin slab needs 3-6)
+
+
+@wp.struct
+class Slabs:
+    """The flat smooth slabs edges are also seen through, (count,)
+    (warp_rte.mirrors.flat_slabs): two parallel faces of one smooth dielectric."""
+    count: int
+    n: wp.array(dtype=wp.vec3)      # unit normal of both faces
+    c0: wp.array(dtype=float)       # n·x = c0 and n·x = c1 on the faces, c0 < c1
+    c1: wp.array(dtype=float)
+    eta: wp.array(dtype=float)      # index of refraction inside / outside
+    shape: wp.array(dtype=int)      # the dielectric shape it belongs to
 
 
 @wp.func
@@ -142,11 +154,10 @@ def slab_turn_adjoint(sv: SlabView, g: wp.vec3) -> wp.vec3:
 
 
 @wp.func
-def slab_point(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, rng: wp.uint32):
-    """An edge point seen from view.y through one of edges.slabs, picked uniformly: (edge
+def slab_point(geo: Geometry, edges: Edges, sl: Slabs, view: EdgeView, cones: Cones, rng: wp.uint32):
+    """An edge point seen from view.y through one of the slabs sl, picked uniformly: (edge
     or -1, t on it, the SlabView, its density in slab × edge length, rng); view.any_edge
     must be 1. A sample whose edge is no candidate from the shifted ray's origin has ok = 0."""
-    sl = edges.slabs
     sv = SlabView()
     sv.ok = 0
     mix = arc_mixture(geo, edges, view, cones, 0.0)

@@ -27,7 +27,7 @@ from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
 from .media import Media, exp3
 from .walk import WALK_REACHED, WALK_SURFACE, walk
 from .phase import phase_eval
-from .refraction import behind_slab, slab_point
+from .refraction import Slabs, behind_slab, slab_point
 from .sampling import coordinate_system, power_heuristic, to_local
 from .tangents import edge_point_adjoint, edge_point_flow, finite3, light_flow, light_flow_adjoint
 from .volpath import VERTEX_SURFACE, Options, radiance
@@ -225,7 +225,7 @@ def jump_adjoint(geo: Geometry, g_vertices: wp.array(dtype=wp.vec3), jump: EdgeJ
 
 @wp.func
 def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear, ev: EdgeVertex,
+                bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones, lin: Linear, ev: EdgeVertex,
                 mix: ArcMixture, rng: wp.uint32):
     """One edge sample of term (B) at ev.y: a point ω on an edge's arc from the mixture
     `mix` (density p(ω) per arc length), then
@@ -244,8 +244,9 @@ def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
     f, pdf_c = scatter_value(bsdfs, media, ev, w)
     if not (f[0] + f[1] + f[2] > 0.0 and r > 0.0):
         return zero, zero, rng
-    if behind_slab(geo, edges.slabs, ev.y, a + t * (b - a), ev.face) == 1:
-        return zero, zero, rng
+    if sl.count > 0:
+        if behind_slab(geo, sl, ev.y, a + t * (b - a), ev.face) == 1:
+            return zero, zero, rng
     # the two side paths, at ω ∓ εN̂, with the MIS state of a BSDF/phase sample from y
     w_m = wp.normalize(w - bopt.eps * nn)
     w_p = wp.normalize(w + bopt.eps * nn)
@@ -287,7 +288,7 @@ def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
 
 @wp.func
 def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear, ev: EdgeVertex,
+                bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones, lin: Linear, ev: EdgeVertex,
                 rng: wp.uint32):
     """One edge sample of term (B) at ev.y seen through a slab (kernels/refraction.py):
         W ℓ = β f / p_len · [L(ω - εN̂) - L(ω + εN̂)] · (ṗ - ẏ)·(ω × ê) / det F.
@@ -297,7 +298,7 @@ def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
     view = ev.view
     view.any_edge = 1
     view.use_hemi = 0              # f = 0 below the surface; the shift can lift an edge above it
-    e, t, sv, pdf, rng = slab_point(geo, edges, view, cones, rng)
+    e, t, sv, pdf, rng = slab_point(geo, edges, sl, view, cones, rng)
     if sv.ok == -1:
         wp.atomic_add(lin.stats, 0, 1)
     if e < 0 or sv.ok != 1 or pdf <= 0.0:
@@ -328,7 +329,7 @@ def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
 
 @wp.func
 def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                 bopt: BoundaryOptions, edges: Edges, cones: Cones, lin: Linear, ev: EdgeVertex,
+                 bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones, lin: Linear, ev: EdgeVertex,
                  rng: wp.uint32):
     """Term (B) at the path vertex ev.y (docs/estimator.md §3.3), bopt.edge_samples samples,
     and as many again through the slabs (slab_sample) where the scene has any.
@@ -342,12 +343,12 @@ def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: O
     mix = arc_mixture(geo, edges, ev.view, cones, bopt.light_frac)
     if mix.total > 0.0:
         for m in range(bopt.edge_samples):
-            c, g, rng = edge_sample(geo, bsdfs, media, em, opt, bopt, edges, cones, lin, ev, mix, rng)
+            c, g, rng = edge_sample(geo, bsdfs, media, em, opt, bopt, edges, sl, cones, lin, ev, mix, rng)
             contrib = contrib + c
             g_y = g_y + g
-    if edges.slabs.count > 0:
+    if sl.count > 0:
         for m in range(bopt.edge_samples):
-            c, g, rng = slab_sample(geo, bsdfs, media, em, opt, bopt, edges, cones, lin, ev, rng)
+            c, g, rng = slab_sample(geo, bsdfs, media, em, opt, bopt, edges, sl, cones, lin, ev, rng)
             contrib = contrib + c
             g_y = g_y + g
     return contrib, g_y, rng

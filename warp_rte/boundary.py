@@ -23,7 +23,8 @@ import warp as wp
 from . import kernel_cache
 from .edge_table import build_edge_arrays, build_edge_tree, vertex_range
 from .kernels import boundary as K
-from .kernels.edges import Cones, Edges, Slabs
+from .kernels.edges import Cones, Edges
+from .kernels.refraction import Slabs
 from .kernels.geometry import Geometry
 from .launch import row_chunks, run_tasks
 from .mirrors import MirrorWorld, Slab
@@ -48,10 +49,10 @@ SCRATCH_VERTICES = 32     # path vertices a thread keeps in reverse mode at firs
 LIGHT_FRAC = 0.8          # share of vertex edge samples guided toward the area emitters
 
 def make_edges(arrays: dict[str, np.ndarray], vertex_moves: np.ndarray, V: np.ndarray, faces: np.ndarray,
-               device: str, slabs=()) -> Edges:
-    """The kernels' Edges: the table `arrays`, which edges move (vertex_moves (V,)), the
+               device: str) -> Edges:
+    """The kernels' Edges: the table `arrays`, which edges move (vertex_moves (V,)), and the
     edge tree built from the world vertex positions V (V, 3) and triangles faces (F, 3)
-    at the current pose, and the slabs they are also seen through (warp_rte.mirrors.Slab)."""
+    at the current pose."""
     E = Edges()
     n = len(arrays["v0"])
     E.count = n
@@ -66,6 +67,13 @@ def make_edges(arrays: dict[str, np.ndarray], vertex_moves: np.ndarray, V: np.nd
     for k in ("node_lo", "node_hi", "node_axis"):
         setattr(E, k, wp.array(tree[k].astype(np.float32), dtype=wp.vec3, device=device))
     E.node_sin_cone = wp.array(tree["node_sin_cone"].astype(np.float32), dtype=float, device=device)
+    return E
+
+
+def make_slabs(slabs: list[Slab], device: str) -> Slabs:
+    """The kernels' Slabs (kernels/refraction.py) for the slabs of warp_rte.mirrors.flat_slabs.
+    A separate struct, not a field of Edges: the kernels pass structs by value, and the edge
+    tree's walk copies Edges at every call."""
     S = Slabs()
     S.count = len(slabs)
     rows = list(slabs) or [Slab(-1, np.array([0.0, 0.0, 1.0]), 0.0, 0.0, 1.0)]
@@ -73,8 +81,7 @@ def make_edges(arrays: dict[str, np.ndarray], vertex_moves: np.ndarray, V: np.nd
     for k in ("c0", "c1", "eta"):
         setattr(S, k, wp.array(np.array([getattr(sl, k) for sl in rows], np.float32), dtype=float, device=device))
     S.shape = wp.array(np.array([sl.shape for sl in rows], np.int32), dtype=int, device=device)
-    E.slabs = S
-    return E
+    return S
 
 
 def velocities(ds: DeviceScene, name: str, direction) -> dict[int, np.ndarray]:
@@ -242,8 +249,8 @@ class BoundaryTerms:
         self.geometry = self._mirror_geometry() if self.mirrors.active else ds.geometry
         self.arrays = self.mirrors.arrays
         moves = self.mirrors.extend(self.vertex_moves, linear=False)
-        self.edges = make_edges(self.arrays, moves, self.mirrors.V, self.mirrors.faces, self.device,
-                                self.mirrors.slabs)
+        self.edges = make_edges(self.arrays, moves, self.mirrors.V, self.mirrors.faces, self.device)
+        self.slabs = make_slabs(self.mirrors.slabs, self.device)
         self.vmoves_wp = wp.array(moves, dtype=int, device=self.device)
         n_e = len(self.arrays["v0"])
         self.edge_moves = (moves[self.arrays["v0"]] | moves[self.arrays["v1"]]) if n_e else np.zeros(0, np.int32)
@@ -323,7 +330,7 @@ class BoundaryTerms:
         ce.v0, ce.v1, ce.q0, ce.q1, ce.cdf = (wp.array(a, dtype=t, device=dev) for a, t in
                                               zip(cam_list[:5], (int, int, wp.vec2, wp.vec2, float)))
         ce.total_length = cam_list[5]
-        ce.slabs = self.edges.slabs
+        ce.slabs = self.slabs
         return ce
 
     def _path_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
@@ -348,7 +355,7 @@ class BoundaryTerms:
                 setattr(scratch, field, wp.zeros(m, dtype=t, device=dev))
             wp.launch(K.boundary_path_kernel, dim=n, device=dev,
                       inputs=[self.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
-                              self.edges, io.cones, self._linear(io, a, outputs[:4]), sh, scratch])
+                              self.edges, self.slabs, io.cones, self._linear(io, a, outputs[:4]), sh, scratch])
             if int(outputs[3].numpy()[1]) == 0:
                 return
             bopt.max_vertices *= 2
@@ -363,7 +370,7 @@ class BoundaryTerms:
         opt = make_options(self.scene, 1, self.seed, 0)
         bopt = self._bopt(mode, sample_begin=b0)
         a = io.full_adj if io.full_adj is not None else wp.zeros(1, dtype=wp.vec3, device=dev)
-        kernel, table = ((K.camera_slab_kernel, [self.edges, io.cones]) if through_slabs
+        kernel, table = ((K.camera_slab_kernel, [self.edges, self.slabs, io.cones]) if through_slabs
                          else (K.camera_edge_kernel, [io.camera_edges]))
         wp.launch(kernel, dim=b1 - b0, device=dev,
                   inputs=[self.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt, *table,
