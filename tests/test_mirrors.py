@@ -169,3 +169,24 @@ def test_what_mirrors_and_slabs_still_miss_is_named_at_the_call():
     assert len(two) == 1 and "more than one of the mirrors and slabs" in two[0]
     moving = _warnings(mirror_scene(8), "mirror.translate")
     assert len(moving) == 1 and "move" in moving[0] and "'mirror'" in moving[0]
+
+
+def test_the_mirror_and_pane_example_runs(tmp_path):
+    """examples/mirror_and_pane.py at 16x16: it writes its images, the derivative images are
+    finite and not zero, and no two of the scene's shapes cut through each other."""
+    import importlib.util
+    from pathlib import Path
+
+    from warp_rte.piercings import piercing_pairs
+    path = Path(__file__).resolve().parent.parent / "examples" / "mirror_and_pane.py"
+    spec = importlib.util.spec_from_file_location("mirror_and_pane", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    ex = mod.Example(res=16, spp=2, out=str(tmp_path))
+    assert piercing_pairs(ex.scene) == []
+    ex.render()
+    for shape in ("box", "box2"):
+        d = ex.step(shape)
+        assert np.all(np.isfinite(d)) and np.abs(d).sum() > 0.0, shape
+        assert (tmp_path / f"mirror_and_pane_d{shape}.png").is_file()
+    assert (tmp_path / "mirror_and_pane.exr").is_file()
