@@ -43,7 +43,7 @@ import warp as wp
 from .bsdf import BSDFs
 from .camera import Camera, camera_ray
 from .crossings import crossing_terms, surface_end_term
-from .edges import Cones, EdgeView, Edges
+from .edges import Cones, Edges, edge_view
 from .emitters import Emitters
 from .geometry import Geometry
 from .linear import (MODE_FORWARD, MODE_REVERSE, BoundaryOptions, Linear, MovingVertex, Segment,
@@ -167,9 +167,7 @@ def sweep_back(geo: Geometry, bsdfs: BSDFs, lin: Linear, scratch: Scratch, base:
         g_d0 = g_d            # kept from the first segment (the camera ray) only
         g_dn = wp.vec3(0.0)
         if k > base:
-            n_m, turned = mirror_turn(geo, bsdfs, scratch.face[k - 1], scratch.d[k - 1], scratch.d[k])
-            if turned == 1:
-                g_dn = g_d - 2.0 * wp.dot(n_m, g_d) * n_m     # Rᵀ g_d, R symmetric
+            g_dn = mirror_turn(geo, bsdfs, scratch.face[k - 1], scratch.d[k - 1], scratch.d[k], g_d)
     return g, g_d0
 
 
@@ -246,12 +244,9 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
                     remember(scratch, base + n_v, seg, v, g_y, g_t, g_o, g_d)
                 # the next ray starts at y in a direction held fixed (sampling is detached),
                 # or turned by a mirror: ḋ' = R ḋ
-                n_m, turned = mirror_turn(geo, bsdfs, wp.where(v.kind == VERTEX_SURFACE, v.face, -1), seg.d, d)
-                d_dot = wp.vec3(0.0)
-                if turned == 1:
-                    d_dot = seg.d_dot - 2.0 * wp.dot(n_m, seg.d_dot) * n_m
+                seg.d_dot = mirror_turn(geo, bsdfs, wp.where(v.kind == VERTEX_SURFACE, v.face, -1), seg.d, d,
+                                        seg.d_dot)
                 seg.o_dot = v.y_dot
-                seg.d_dot = d_dot
                 seg.moving = v.moving
                 n_v = n_v + 1
                 if v.kind == VERTEX_ESCAPED:
@@ -359,22 +354,13 @@ def camera_slab_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
     i = bopt.sample_begin + wp.tid()
     rng = wp.rand_init(int(wp.rand_init(bopt.seed + SLAB_CAMERA_SEED, 0)), i)
     o = cam.frame[0]
-    view = EdgeView()
-    view.y = o
-    view.face = -1
-    view.include_static = bopt.cam_moves
-    view.use_hemi = 0
-    view.hemi_n = wp.vec3(0.0)
-    view.any_edge = 1
-    e, t, sv, pdf, rng = slab_point(geo, edges, sl, view, cones, rng)
+    e, t, sv, pdf, rng = slab_point(geo, edges, sl, edge_view(o, bopt.cam_moves), cones, rng)
     if sv.ok == -1:
         wp.atomic_add(lin.stats, 0, 1)
-    if e < 0 or sv.ok != 1 or pdf <= 0.0:
+    if e < 0 or sv.ok != 1 or pdf <= 0.0 or wp.dot(sv.w, cam.frame[3]) <= 0.0:
         return
     P = o + sv.w
     q = project(cam, P)
-    if wp.dot(sv.w, cam.frame[3]) <= 0.0:
-        return
     pixel = film_pixel(cam, q)
     if pixel < 0:
         return

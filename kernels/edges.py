@@ -112,6 +112,19 @@ class EdgeView:
                             # slab, the caller tests it from where the shifted ray starts)
 
 
+@wp.func
+def edge_view(y: wp.vec3, include_static: int) -> EdgeView:
+    """The view of every candidate edge from a point y off any surface (callers narrow it)."""
+    view = EdgeView()
+    view.y = y
+    view.face = -1
+    view.include_static = include_static
+    view.use_hemi = 0
+    view.hemi_n = wp.vec3(0.0)
+    view.any_edge = 0
+    return view
+
+
 @wp.struct
 class Cones:
     """Bounding spheres of the area emitters, (L,): the cones they subtend from y are where

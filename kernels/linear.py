@@ -132,22 +132,23 @@ def camera_segment(cam: Camera, bopt: BoundaryOptions, lin: Linear, fx: float, f
 
 
 @wp.func
-def mirror_turn(geo: Geometry, bsdfs: BSDFs, face: int, d_in: wp.vec3, d_out: wp.vec3):
-    """(n, 1) if a camera path turned from d_in to d_out by a mirror reflection at `face`, a
+def mirror_turn(geo: Geometry, bsdfs: BSDFs, face: int, d_in: wp.vec3, d_out: wp.vec3, v: wp.vec3) -> wp.vec3:
+    """R v if a camera path turned from d_in to d_out by a mirror reflection at `face`, a
     flat face of a smooth (delta) BSDF: d_out = R d_in, R = I - 2 n nᵀ, so that the next
-    direction moves as ḋ_out = R ḋ_in (the face standing still). Else (_, 0): the next
-    direction was sampled (held fixed), or refracted (held fixed too: warp_rte.mirrors.limits)."""
+    direction moves as ḋ_out = R ḋ_in (the face standing still), and in reverse its adjoint
+    goes back as Rᵀ = R. Else 0: the next direction was sampled (held fixed), or refracted
+    (held fixed too: warp_rte.mirrors.limits)."""
     zero = wp.vec3(0.0)
     if face < 0:
-        return zero, 0
+        return zero
     s = geo.tri_shape[face]
     bt = bsdfs.type[geo.shape_bsdf[s]]
     if (bt != BSDF_CONDUCTOR and bt != BSDF_DIELECTRIC) or geo.shape_smooth[s] == 1:
-        return zero, 0
+        return zero
     n = face_normal(geo, face)
     if wp.length(d_in - 2.0 * wp.dot(n, d_in) * n - d_out) > 1.0e-4:
-        return zero, 0
-    return n, 1
+        return zero
+    return v - 2.0 * wp.dot(n, v) * n
 
 
 @wp.func

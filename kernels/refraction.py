@@ -156,8 +156,10 @@ def slab_turn_adjoint(sv: SlabView, g: wp.vec3) -> wp.vec3:
 @wp.func
 def slab_point(geo: Geometry, edges: Edges, sl: Slabs, view: EdgeView, cones: Cones, rng: wp.uint32):
     """An edge point seen from view.y through one of the slabs sl, picked uniformly: (edge
-    or -1, t on it, the SlabView, its density in slab × edge length, rng); view.any_edge
-    must be 1. A sample whose edge is no candidate from the shifted ray's origin has ok = 0."""
+    or -1, t on it, the SlabView, its density in slab × edge length, rng). Every edge is
+    drawn (any_edge); a sample whose edge is no candidate from the shifted ray's origin has
+    ok = 0."""
+    view.any_edge = 1
     sv = SlabView()
     sv.ok = 0
     mix = arc_mixture(geo, edges, view, cones, 0.0)

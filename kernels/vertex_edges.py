@@ -20,7 +20,7 @@ import warp as wp
 
 from .bsdf import BSDFs, bsdf_eval, bsdf_pdf
 from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC, BSDF_DIFFUSE, BSDF_NULL, BSDF_PHONG, BSDF_ROUGHCONDUCTOR
-from .edges import ArcMixture, Cones, Edges, EdgeView, arc_mixture, arc_point, edge_endpoints, sample_arc
+from .edges import ArcMixture, Cones, Edges, EdgeView, arc_mixture, arc_point, edge_endpoints, edge_view, sample_arc
 from .emitters import Emitters, area_emitter_pdf, environment_pdf
 from .geometry import Geometry, face_normal, medium_after, ray_triangle, shading_normal
 from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
@@ -142,6 +142,16 @@ def side_start(geo: Geometry, bsdfs: BSDFs, media: Media, ev: EdgeVertex, w: wp.
 
 
 @wp.func
+def side_radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options, ev: EdgeVertex,
+                  w: wp.vec3, rng: wp.uint32):
+    """A side path's radiance from ev.y along w, with the MIS state of a BSDF/phase sample
+    from y (side_start). Returns (L, the medium it starts in, the pdf of w, rng)."""
+    medium, pdf = side_start(geo, bsdfs, media, ev, w)
+    L, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w, medium, ev.depth + 1, ev.face, 0, ev.y, pdf, rng)
+    return L, medium, pdf, rng
+
+
+@wp.func
 def edge_vertex(geo: Geometry, bsdfs: BSDFs, media: Media, opt: Options, v: MovingVertex,
                 wi_view: wp.vec3, include_static: int):
     """(EdgeVertex of v, 1), or (_, 0) where v has no term (B): a delta BSDF (conductor,
@@ -160,13 +170,7 @@ def edge_vertex(geo: Geometry, bsdfs: BSDFs, media: Media, opt: Options, v: Movi
     ev.nee = 0
     ev.y_dot = v.y_dot
     ev.adj = v.adj
-    view = EdgeView()
-    view.y = v.y
-    view.face = -1
-    view.include_static = include_static
-    view.use_hemi = 0
-    view.hemi_n = wp.vec3(0.0)
-    view.any_edge = 0
+    view = edge_view(v.y, include_static)
     if v.kind == VERTEX_SURFACE:
         b = geo.shape_bsdf[geo.tri_shape[v.face]]
         bt = bsdfs.type[b]
@@ -250,10 +254,8 @@ def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
     # the two side paths, at ω ∓ εN̂, with the MIS state of a BSDF/phase sample from y
     w_m = wp.normalize(w - bopt.eps * nn)
     w_p = wp.normalize(w + bopt.eps * nn)
-    med_m, pdf_m = side_start(geo, bsdfs, media, ev, w_m)
-    med_p, pdf_p = side_start(geo, bsdfs, media, ev, w_p)
-    L_m, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w_m, med_m, ev.depth + 1, ev.face, 0, ev.y, pdf_m, rng)
-    L_p, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w_p, med_p, ev.depth + 1, ev.face, 0, ev.y, pdf_p, rng)
+    L_m, med_m, pdf_m, rng = side_radiance(geo, bsdfs, media, em, opt, ev, w_m, rng)
+    L_p, med_p, pdf_p, rng = side_radiance(geo, bsdfs, media, em, opt, ev, w_p, rng)
     base = wp.cw_mul(ev.beta, f) * ((1.0 / float(bopt.edge_samples)) / pdf_arc)
     jump = EdgeJump()
     jump.n = nn
@@ -296,7 +298,6 @@ def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
     Returns (forward: W ℓ (RGB), reverse: the adjoint of y, rng)."""
     zero = wp.vec3(0.0)
     view = ev.view
-    view.any_edge = 1
     view.use_hemi = 0              # f = 0 below the surface; the shift can lift an edge above it
     e, t, sv, pdf, rng = slab_point(geo, edges, sl, view, cones, rng)
     if sv.ok == -1:
@@ -308,10 +309,8 @@ def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
         return zero, zero, rng
     w_m = wp.normalize(sv.w - bopt.eps * sv.n_side)
     w_p = wp.normalize(sv.w + bopt.eps * sv.n_side)
-    med_m, pdf_m = side_start(geo, bsdfs, media, ev, w_m)
-    med_p, pdf_p = side_start(geo, bsdfs, media, ev, w_p)
-    L_m, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w_m, med_m, ev.depth + 1, ev.face, 0, ev.y, pdf_m, rng)
-    L_p, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w_p, med_p, ev.depth + 1, ev.face, 0, ev.y, pdf_p, rng)
+    L_m, med_m, pdf_m, rng = side_radiance(geo, bsdfs, media, em, opt, ev, w_m, rng)
+    L_p, med_p, pdf_p, rng = side_radiance(geo, bsdfs, media, em, opt, ev, w_p, rng)
     W = wp.cw_mul(wp.cw_mul(ev.beta, f), L_m - L_p) * (1.0 / (float(bopt.edge_samples) * pdf))
     if finite3(W) == 0:
         wp.atomic_add(lin.stats, 0, 1)

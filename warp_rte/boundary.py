@@ -16,6 +16,7 @@ are plain +=), so results do not depend on the number of threads.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import warp as wp
@@ -433,11 +434,9 @@ class BoundaryTerms:
             outputs = [wp.zeros(b1 - b0 if kind == "path" else self.H * self.W, dtype=wp.vec3, device=dev),
                        wp.zeros(nV, dtype=wp.vec3, device=dev), wp.zeros(4, dtype=wp.vec3, device=dev),
                        wp.zeros(2, dtype=int, device=dev), None]
-            if kind == "slab":
-                self._camera_chunk(mode, b0, b1, io, outputs, through_slabs=True)
-            else:
-                {"path": self._path_chunk, "camera": self._camera_chunk,
-                 "shadow": self._shadow_chunk}[kind](mode, b0, b1, io, outputs)
+            {"path": self._path_chunk, "camera": self._camera_chunk,
+             "slab": partial(self._camera_chunk, through_slabs=True),
+             "shadow": self._shadow_chunk}[kind](mode, b0, b1, io, outputs)
             out, gV, gF, st, gL = outputs
             rev = mode == K.MODE_REVERSE
             return (None if rev else out.numpy(), gV.numpy() if rev else None, gF.numpy() if rev else None,

@@ -50,22 +50,33 @@ def smooth_shapes(scene) -> list[int]:
     return [s for s, sh in enumerate(scene.shapes) if sh.bsdf is not None and sh.bsdf.type in SMOOTH_BSDFS]
 
 
+def scene_scale(V: np.ndarray) -> float:
+    """The largest |coordinate| of the positions V (V, 3): what the flatness tolerances scale with."""
+    return max(float(np.max(np.abs(V))) if len(V) else 1.0, 1e-30)
+
+
+def shape_faces(scene, V: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
+    """(triangles (n, 3, 3), unit normals (n, 3)) of shape s's non-degenerate faces at the
+    world positions V (V, 3) of all shapes' vertices, in scene order."""
+    start = sum(len(sh.vertex_positions) for sh in scene.shapes[:s])
+    tri = V[np.asarray(scene.shapes[s].faces, np.int64) + start]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    ln = np.linalg.norm(fn, axis=1)
+    return tri[ln > 0], fn[ln > 0] / ln[ln > 0, None]
+
+
 def flat_planes(scene, V: np.ndarray) -> tuple[list[Plane], list[int]]:
     """(planes of the flat smooth shapes, indices of the others) at the world
     positions V (V, 3) of all shapes' vertices, in scene order. A shape is flat when all its
     faces have one normal (up to sign) and all its vertices lie in one plane, to 1e-6 of
     the scene's size."""
-    scale = max(float(np.max(np.abs(V))) if len(V) else 1.0, 1e-30)
-    starts = np.cumsum([0] + [len(sh.vertex_positions) for sh in scene.shapes])
+    scale = scene_scale(V)
     planes, curved = [], []
     for s in smooth_shapes(scene):
-        tri = V[np.asarray(scene.shapes[s].faces, np.int64) + starts[s]]
+        tri, fn = shape_faces(scene, V, s)
         if len(tri) == 0:
             continue
-        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        ln = np.linalg.norm(fn, axis=1)
-        fn = fn[ln > 0] / ln[ln > 0, None]
-        n = fn[0] if len(fn) else np.array([0.0, 0.0, 1.0])
+        n = fn[0]
         pts = tri.reshape(-1, 3)
         c = float(np.mean(pts @ n))
         if np.all(np.abs(fn @ n) > 1.0 - 1e-6) and np.all(np.abs(pts @ n - c) <= 1e-6 * scale):
@@ -89,18 +100,15 @@ def flat_slabs(scene, V: np.ndarray) -> list[Slab]:
     their face planes with opposite normals (a pane's front and back, a glass box's
     opposite faces), through which term (B) follows the refracted view
     (kernels/refraction.py)."""
-    scale = max(float(np.max(np.abs(V))) if len(V) else 1.0, 1e-30)
-    starts = np.cumsum([0] + [len(sh.vertex_positions) for sh in scene.shapes])
+    scale = scene_scale(V)
     out = []
     for s in smooth_shapes(scene):
         sh = scene.shapes[s]
         if sh.bsdf.type != "dielectric":
             continue
-        tri = V[np.asarray(sh.faces, np.int64) + starts[s]]
-        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        ln = np.linalg.norm(fn, axis=1)
+        tri, fn = shape_faces(scene, V, s)
         planes: list[tuple[np.ndarray, float]] = []
-        for n, t in zip(fn[ln > 0] / ln[ln > 0, None], tri[ln > 0]):
+        for n, t in zip(fn, tri):
             c = float(np.mean(t @ n))
             if not any(float(n @ m) > 1.0 - 1e-6 and abs(c - d) <= 1e-6 * scale for m, d in planes):
                 planes.append((n, c))
@@ -117,8 +125,8 @@ class MirrorWorld:
     flat smooth shape's plane (module docstring).
 
     V (V + P·V0, 3), normals (the same), faces (F + P·F0, 3), tri_shape (F + P·F0,): the
-    extended geometry; arrays: the extended edge table (warp_rte.edge_table's fields);
-    source (P·V0,): the real vertex of each copy. V0, F0: the real counts.
+    extended geometry; arrays: the extended edge table (warp_rte.edge_table's fields).
+    Copy j's vertex i is vertex V0·(j + 1) + i; V0, F0: the real counts.
     """
 
     def __init__(self, ds, V: np.ndarray, normals: np.ndarray, arrays: dict[str, np.ndarray]):
@@ -128,14 +136,14 @@ class MirrorWorld:
         self.V0 = V0
         Vs, Ns, Fs, Ts = [V], [normals], [ds.faces_np], [ds.tri_shape_np]
         edges = {k: [np.asarray(v)] for k, v in arrays.items()}
-        scale = max(float(np.max(np.abs(V))) if len(V) else 1.0, 1e-30)
+        scale = scene_scale(V)
+        a, b = V[arrays["v0"]], V[arrays["v1"]]
         for j, pl in enumerate(self.planes):
             off_v, off_f = V0 * (j + 1), F0 * (j + 1)
             Vs.append(pl.reflect(V))
             Ns.append(normals @ pl.R)
             Fs.append(ds.faces_np[:, [0, 2, 1]] + off_v)          # reversed winding: normal R_lin n
             Ts.append(ds.tri_shape_np)
-            a, b = V[arrays["v0"]], V[arrays["v1"]]
             # the mirror's own edges, and edges lying in its plane (a shape resting on it):
             # their reflections are themselves
             in_plane = (np.abs(a @ pl.n - pl.c) <= 1e-6 * scale) & (np.abs(b @ pl.n - pl.c) <= 1e-6 * scale)
@@ -152,7 +160,6 @@ class MirrorWorld:
         self.faces = np.concatenate(Fs).astype(np.int32)
         self.tri_shape = np.concatenate(Ts).astype(np.int32)
         self.arrays = {k: np.concatenate(v).astype(np.int32) for k, v in edges.items()}
-        self.source = np.tile(np.arange(V0), len(self.planes))
 
     @property
     def active(self) -> bool:

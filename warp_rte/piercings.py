@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .mirrors import scene_scale
 from .placement import world_vertices
 
 PAIR_TESTS_PER_CHUNK = 1 << 22    # edge x face tests held in memory at once
@@ -63,7 +64,7 @@ def piercing_pairs(scene) -> list[tuple[str, str]]:
         return []
     V, _ = world_vertices(scene)
     starts = dict(zip(map(id, scene.shapes), np.cumsum([0] + [len(sh.vertex_positions) for sh in scene.shapes])))
-    tol = 1e-6 * max(float(np.max(np.abs(V))), 1e-30)
+    tol = 1e-6 * scene_scale(V)
     parts = []
     for sh in shapes:
         F = np.asarray(sh.faces, np.int64) + starts[id(sh)]
