@@ -47,7 +47,7 @@ from .edges import Cones, Edges, edge_view
 from .emitters import Emitters
 from .geometry import Geometry
 from .linear import (MODE_FORWARD, MODE_REVERSE, BoundaryOptions, Linear, MovingVertex, Segment,
-                     beta_before_flight, camera_segment, mirror_turn, moving_vertex)
+                     camera_segment, mirror_turn, moving_vertex)
 from .media import Media
 from .sampling import cdf_index
 from .shadow_volumes import shadow_segment
@@ -56,7 +56,7 @@ from .refraction import Slabs, behind_slab, slab_point, slab_turn, slab_turn_adj
 from .tangents import (camera_ray_adjoint, edge_point_adjoint, edge_point_flow, finite3, hit_adjoint, project,
                        project_adjoint, project_tangent)
 from .vertex_edges import edge_vertex, vertex_edges
-from .volpath import (VERTEX_ESCAPED, VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, Options, bounce,
+from .volpath import (VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, Options, bounce, camera_state, film_sample,
                       primal_log, radiance)
 
 VERTEX_EDGE_SEED = wp.constant(7919)      # offset of the seed of the vertex edge samples' streams
@@ -192,37 +192,20 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
     adj = lin.adj[tid] / float(bopt.spp)
     base = tid * bopt.max_vertices
     for s in range(bopt.spp):
-        rng = wp.rand_init(int(wp.rand_init(bopt.seed, pixel)), s)
-        fx = float(pixel % cam.width) + wp.randf(rng)
-        fy = float(pixel / cam.width) + wp.randf(rng)
+        fx, fy, rng = film_sample(cam, bopt.seed, pixel, s)
         seg = camera_segment(cam, bopt, lin, fx, fy)
-        o = seg.o
-        d = seg.d
-        beta = wp.vec3(1.0)
-        L = wp.vec3(0.0)
-        medium = cam.medium
-        depth = int(0)
-        alive = int(1)
-        last_pos = o
-        last_pdf = float(0.0)
-        count_direct = int(1)
-        o_face = int(-1)
+        st = camera_state(seg.o, seg.d, cam.medium, rng)
         n_v = int(0)
-        while alive == 1 and (bopt.mode == MODE_FORWARD or n_v < bopt.max_vertices):
-            seg.o = o
-            seg.d = d
-            seg.face = o_face
-            seg.medium = medium
-            seg.depth = depth
-            seg.beta = beta_before_flight(opt, beta, depth)
-            (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
-             v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-                geo, bsdfs, media, em, opt, primal_log(),
-                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
-            if v_kind == VERTEX_NONE:
-                alive = 0
-            else:
-                v = moving_vertex(geo, lin, bopt.mode, seg, v_kind, v_pos, v_beta, v_medium, v_face, v_depth, adj)
+        while st.alive == 1 and (bopt.mode == MODE_FORWARD or n_v < bopt.max_vertices):
+            seg.o = st.o
+            seg.d = st.d
+            seg.face = st.o_face
+            seg.medium = st.medium
+            seg.depth = st.depth
+            st, vtx = bounce(geo, bsdfs, media, em, opt, primal_log(), st)
+            seg.beta = vtx.flight_beta
+            if vtx.kind != VERTEX_NONE:
+                v = moving_vertex(geo, lin, bopt.mode, seg, vtx, adj)
                 # the vertex's own random stream, so that its terms leave the path's alone
                 rng_b = wp.rand_init(int(wp.rand_init(int(wp.rand_init(bopt.seed + VERTEX_EDGE_SEED, pixel)), s)), n_v)
                 c, g_y, g_t, g_o, g_d, rng_b = vertex_terms(geo, bsdfs, media, em, opt, bopt, edges, sl, cones,
@@ -244,14 +227,12 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
                     remember(scratch, base + n_v, seg, v, g_y, g_t, g_o, g_d)
                 # the next ray starts at y in a direction held fixed (sampling is detached),
                 # or turned by a mirror: ḋ' = R ḋ
-                seg.d_dot = mirror_turn(geo, bsdfs, wp.where(v.kind == VERTEX_SURFACE, v.face, -1), seg.d, d,
+                seg.d_dot = mirror_turn(geo, bsdfs, wp.where(v.kind == VERTEX_SURFACE, v.face, -1), seg.d, st.d,
                                         seg.d_dot)
                 seg.o_dot = v.y_dot
                 seg.moving = v.moving
                 n_v = n_v + 1
-                if v.kind == VERTEX_ESCAPED:
-                    alive = 0
-        if alive == 1:                 # the scratch was full: the host runs this launch again
+        if st.alive == 1:                 # the scratch was full: the host runs this launch again
             wp.atomic_add(lin.stats, 1, 1)
         if bopt.mode == MODE_REVERSE and n_v > 0:
             g_o, g_d = sweep_back(geo, bsdfs, lin, scratch, base, n_v)
@@ -293,8 +274,8 @@ def film_jump(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Opti
     qp = q + bopt.eps_px * nimg
     om, dm = camera_ray(cam, qm[0], qm[1])
     op, dp = camera_ray(cam, qp[0], qp[1])
-    Lm, rng = radiance(geo, bsdfs, media, em, opt, om, dm, cam.medium, 0, -1, 1, om, 0.0, rng)
-    Lp, rng = radiance(geo, bsdfs, media, em, opt, op, dp, cam.medium, 0, -1, 1, op, 0.0, rng)
+    Lm, rng = radiance(geo, bsdfs, media, em, opt, camera_state(om, dm, cam.medium, rng))
+    Lp, rng = radiance(geo, bsdfs, media, em, opt, camera_state(op, dp, cam.medium, rng))
     return Lm - Lp, rng
 
 

@@ -20,7 +20,7 @@ from .walk import STUCK_CROSSINGS
 from .phase import phase_eval, phase_sample
 from .tangents import finite3, hit_adjoint
 from .medium_nee import medium_nee, no_span
-from .volpath import Options, primal_log, radiance
+from .volpath import Options, primal_log, radiance, scattered_state
 
 
 @wp.func
@@ -34,7 +34,7 @@ def lins_estimate(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
     u = wp.vec2(wp.randf(rng), wp.randf(rng))
     wo = phase_sample(ptype, g, wi_view, u)
     pdf = phase_eval(ptype, g, wi_view, wo)
-    Li, rng = radiance(geo, bsdfs, media, em, opt, x, wo, medium, depth, -1, 0, x, pdf, rng)
+    Li, rng = radiance(geo, bsdfs, media, em, opt, scattered_state(x, wo, medium, depth, -1, pdf, rng))
     return L + Li, rng
 
 

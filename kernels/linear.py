@@ -18,7 +18,7 @@ from .camera import Camera, camera_ray
 from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC
 from .geometry import Geometry, face_normal, ray_triangle, shading_normal
 from .tangents import camera_ray_tangent, hit_tangent
-from .volpath import VERTEX_MEDIUM, VERTEX_SURFACE, Options
+from .volpath import VERTEX_MEDIUM, VERTEX_SURFACE, Vertex
 
 MODE_FORWARD = wp.constant(0)
 MODE_REVERSE = wp.constant(1)
@@ -152,27 +152,19 @@ def mirror_turn(geo: Geometry, bsdfs: BSDFs, face: int, d_in: wp.vec3, d_out: wp
 
 
 @wp.func
-def beta_before_flight(opt: Options, beta: wp.vec3, depth: int) -> wp.vec3:
-    """The throughput the boundary terms of the next free flight carry: `bounce` plays
-    Russian roulette (q = min(max β, 0.95) past rr_depth) before the flight, and only the
-    survivors go on, so their weight is β/q."""
-    if depth > opt.rr_depth:
-        return beta / wp.min(wp.max(wp.max(beta[0], beta[1]), beta[2]), 0.95)
-    return beta
-
-
-@wp.func
-def moving_vertex(geo: Geometry, lin: Linear, mode: int, seg: Segment, kind: int, y: wp.vec3,
-                  beta: wp.vec3, medium: int, face: int, depth: int, adj: wp.vec3) -> MovingVertex:
-    """The vertex `bounce` reported at the end of seg, as a function of the parameters:
+def moving_vertex(geo: Geometry, lin: Linear, mode: int, seg: Segment, vtx: Vertex, adj: wp.vec3) -> MovingVertex:
+    """The Vertex `bounce` reported at the end of seg, as a function of the parameters:
     on a surface t = t(o, d, live triangle), in a medium t fixed; ẏ = ȯ + ṫ d + t ḋ."""
+    kind = vtx.kind
+    face = vtx.face
+    y = vtx.pos
     v = MovingVertex()
     v.kind = kind
     v.y = y
-    v.beta = beta
-    v.medium = medium
+    v.beta = vtx.beta
+    v.medium = vtx.medium
     v.face = face
-    v.depth = depth
+    v.depth = vtx.depth
     v.n_s = wp.vec3(0.0, 0.0, 1.0)
     v.t = 1.0e30
     v.t_dot = 0.0

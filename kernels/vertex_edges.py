@@ -30,7 +30,7 @@ from .phase import phase_eval
 from .refraction import Slabs, behind_slab, slab_point
 from .sampling import coordinate_system, power_heuristic, to_local
 from .tangents import edge_point_adjoint, edge_point_flow, finite3, light_flow, light_flow_adjoint
-from .volpath import VERTEX_SURFACE, Options, radiance
+from .volpath import VERTEX_SURFACE, Options, radiance, scattered_state
 
 
 @wp.struct
@@ -147,7 +147,7 @@ def side_radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
     """A side path's radiance from ev.y along w, with the MIS state of a BSDF/phase sample
     from y (side_start). Returns (L, the medium it starts in, the pdf of w, rng)."""
     medium, pdf = side_start(geo, bsdfs, media, ev, w)
-    L, rng = radiance(geo, bsdfs, media, em, opt, ev.y, w, medium, ev.depth + 1, ev.face, 0, ev.y, pdf, rng)
+    L, rng = radiance(geo, bsdfs, media, em, opt, scattered_state(ev.y, w, medium, ev.depth + 1, ev.face, pdf, rng))
     return L, medium, pdf, rng
 
 

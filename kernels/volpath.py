@@ -6,8 +6,9 @@ can differentiate it (docs/warp-notes.md, docs/estimator.md §3):
 - every sampling decision uses detached values (`detach_*` of the live ones), and every
   weight is f(π) / p_detached: its derivative is term (A);
 - hit points, normals and distances are recomputed from the live vertex arrays;
-- `bounce` holds one scattering event. The forward-only render kernel runs it in a
-  dynamic loop. The differentiable kernel, `path_segment_kernel`, unrolls it
+- `bounce(state) -> (state, vertex)` holds one scattering event of a `PathState`, as
+  `roulette`, `free_flight` and one of `escape`, `medium_event`, `surface_event`. The
+  forward-only render kernel runs it in a dynamic loop. The differentiable kernel, `path_segment_kernel`, unrolls it
   `GRAD_SEGMENT` times (a constant loop with an `alive` flag, replayed exactly by the
   backward pass) and carries the path state in and out through `PathStates` arrays, so a
   path of any depth is a chain of launches, each one differentiated (docs/gradient.md).
@@ -22,12 +23,12 @@ from .camera import Camera, camera_ray
 from .emitters import Emitters, area_emitter_pdf, environment_pdf, sample_emitter
 from .geometry import Geometry, medium_after, ray_triangle, shading_normal
 from .media import Media, albedo_at, exp3, sigma_t_at
-from .walk import WALK_ESCAPED, WALK_LOG_PRIMAL, WALK_MEDIUM, WalkLog, logged_walk
+from .walk import WALK_ESCAPED, WALK_LOG_PRIMAL, WALK_MEDIUM, FlightSpan, WalkLog, logged_walk
 from .medium_nee import equiangular_nee, equiangular_span, medium_nee, transmittance
 from .phase import phase_eval, phase_sample
 from .sampling import coordinate_system, power_heuristic, to_local, to_world
 
-# Kinds of vertex `bounce` reports (its last outputs).
+# Kinds of the Vertex `bounce` reports.
 VERTEX_NONE = wp.constant(0)
 VERTEX_SURFACE = wp.constant(1)
 VERTEX_MEDIUM = wp.constant(2)
@@ -56,6 +57,39 @@ class Options:
     sample_count: int       # path_segment_kernel: samples per pixel in this launch
     path_count: int         # path_segment_kernel: paths in this launch
     paths_per_thread: int   # path_segment_kernel: paths a thread
+
+
+@wp.struct
+class PathState:
+    """A camera path between two scattering events: all that `bounce` carries from one to
+    the next. The MIS fields serve an emitter hit by the next free flight."""
+    o: wp.vec3              # the ray of the next free flight
+    d: wp.vec3
+    beta: wp.vec3           # throughput
+    L: wp.vec3              # radiance gathered so far (RGB)
+    medium: int             # the medium o lies in (-1: vacuum)
+    depth: int              # scattering events behind the path (Mitsuba's depth)
+    alive: int
+    last_pos: wp.vec3       # MIS: the last scattering position,
+    last_pdf: float         # the pdf of the direction sampled there,
+    count_direct: int       # and 1 where an emitter hit is not also found by NEE (camera, delta lobe)
+    o_face: int             # the triangle o lies on (-1: in a medium, or at the camera)
+    rng: wp.uint32
+
+
+@wp.struct
+class Vertex:
+    """The scattering vertex one `bounce` reached, for the boundary terms (kernels/boundary.py;
+    the other kernels ignore it). It is reported even where the path ends at it."""
+    kind: int               # VERTEX_NONE: the path ended before the free flight; VERTEX_ESCAPED:
+                            # the flight left the scene; VERTEX_SURFACE; VERTEX_MEDIUM
+    pos: wp.vec3
+    beta: wp.vec3           # throughput arriving at pos, before the scattering weight (after the
+                            # flight's T / p; σs included at a medium vertex)
+    flight_beta: wp.vec3    # throughput the free flight started with (Russian roulette's 1/q applied)
+    medium: int             # the medium the ray arrived through
+    face: int               # -1 in a medium
+    depth: int              # the depth before this event
 
 
 @wp.struct
@@ -147,163 +181,269 @@ def read_pixel_copies(pc: PixelCopies, r: int, geo: Geometry, bsdfs: BSDFs, medi
 
 
 @wp.func
-def bounce(geo: Geometry, bsdfs: BSDFs, media: Media,
-           em: Emitters, opt: Options, log: WalkLog,
-           o: wp.vec3, d: wp.vec3, beta: wp.vec3, L: wp.vec3, medium: int, depth: int,
-           alive: int, last_pos: wp.vec3, last_pdf: float, count_direct: int, o_face: int,
-           rng: wp.uint32):
-    """One step of the path: from the ray (o, d) to the next scattering event and past it.
+def camera_state(o: wp.vec3, d: wp.vec3, medium: int, rng: wp.uint32) -> PathState:
+    """The state of a path that starts at the camera with the ray (o, d)."""
+    s = PathState()
+    s.o = o
+    s.d = d
+    s.beta = wp.vec3(1.0)
+    s.L = wp.vec3(0.0)
+    s.medium = medium
+    s.depth = 0
+    s.alive = 1
+    s.last_pos = detach_v(o)
+    s.last_pdf = 0.0
+    s.count_direct = 1
+    s.o_face = -1
+    s.rng = rng
+    return s
 
-    Path state: throughput `beta`, radiance `L` gathered so far, current `medium`, Mitsuba
-    `depth`, and, for MIS of emitters hit later, the last scattering position and
-    direction pdf (`count_direct`: 1 when an emitter hit is not also found by NEE), and the
-    triangle the ray starts on (`o_face`, -1 in a medium or at the camera).
-    Returns the updated state in the same order, then a description of the scattering vertex
-    this step reached (for the boundary terms, kernels/boundary.py; the other kernels ignore
-    it): kind (VERTEX_NONE: the path ended before the free flight, VERTEX_ESCAPED: the free
-    flight left the scene, VERTEX_SURFACE, VERTEX_MEDIUM), its position, the throughput
-    arriving there before the scattering weight (after the free flight's T/p; σs included
-    at a medium vertex), the medium the ray arrived through, the face (-1 in a medium), and
-    the depth before this event. The vertex is reported even when the path ends at it.
-    Callers call it for live paths only (alive = 1): every caller tests `alive` first.
-    The event's free flight, its next-event walk and its equiangular sample's walk are
-    slots 3 (depth mod GRAD_SEGMENT) + 0, 1, 2 of `log` (logged_walk): distinct for the
-    GRAD_SEGMENT events of a launch.
-    """
-    # ---------------- Russian roulette (Mitsuba: q = min(max β, 0.95) past rr_depth)
-    if depth > opt.rr_depth:
-        q = wp.min(detach_f(wp.max(wp.max(beta[0], beta[1]), beta[2])), 0.95)
+
+@wp.func
+def scattered_state(x: wp.vec3, w: wp.vec3, medium: int, depth: int, face: int, pdf: float,
+                    rng: wp.uint32) -> PathState:
+    """The state of a side path that leaves the vertex x (on `face`, -1 in a medium) along w,
+    sampled there by the BSDF or phase function with density pdf, after `depth` events."""
+    s = camera_state(x, w, medium, rng)
+    s.depth = depth
+    s.last_pdf = pdf
+    s.count_direct = 0
+    s.o_face = face
+    return s
+
+
+@wp.func
+def load_state(ps: PathStates, i: int) -> PathState:
+    """Path i of the arrays ps."""
+    s = PathState()
+    s.o = ps.o[i]
+    s.d = ps.d[i]
+    s.beta = ps.beta[i]
+    s.L = ps.L[i]
+    s.medium = ps.medium[i]
+    s.depth = ps.depth[i]
+    s.alive = ps.alive[i]
+    s.last_pos = ps.last_pos[i]
+    s.last_pdf = ps.last_pdf[i]
+    s.count_direct = ps.count_direct[i]
+    s.o_face = ps.o_face[i]
+    s.rng = ps.rng[i]
+    return s
+
+
+@wp.func
+def store_state(ps: PathStates, i: int, s: PathState):
+    """Writes s as path i of the arrays ps."""
+    ps.o[i] = s.o
+    ps.d[i] = s.d
+    ps.beta[i] = s.beta
+    ps.L[i] = s.L
+    ps.medium[i] = s.medium
+    ps.depth[i] = s.depth
+    ps.alive[i] = s.alive
+    ps.last_pos[i] = s.last_pos
+    ps.last_pdf[i] = s.last_pdf
+    ps.count_direct[i] = s.count_direct
+    ps.o_face[i] = s.o_face
+    ps.rng[i] = s.rng
+
+
+@wp.func
+def event_vertex(kind: int, pos: wp.vec3, s: PathState, flight_beta: wp.vec3, face: int) -> Vertex:
+    """The Vertex of kind at pos, reached by the flight of the state s (its throughput, medium
+    and depth as the flight left them)."""
+    v = Vertex()
+    v.kind = kind
+    v.pos = pos
+    v.beta = s.beta
+    v.flight_beta = flight_beta
+    v.medium = s.medium
+    v.face = face
+    v.depth = s.depth
+    return v
+
+
+@wp.func(inline=True)
+def roulette(opt: Options, s: PathState) -> PathState:
+    """Russian roulette past rr_depth (Mitsuba: survival q = min(max β, 0.95), β ← β / q), and
+    the end of the path at max_depth."""
+    if s.depth > opt.rr_depth:
+        rng = s.rng
+        q = wp.min(detach_f(wp.max(wp.max(s.beta[0], s.beta[1]), s.beta[2])), 0.95)
         if wp.randf(rng) >= q:
-            alive = 0
+            s.alive = 0
         else:
-            beta = beta / q
-    if depth >= opt.max_depth:
-        alive = 0
-    if alive == 0:
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
-               VERTEX_NONE, o, beta, medium, -1, depth
+            s.beta = s.beta / q
+        s.rng = rng
+    if s.depth >= opt.max_depth:
+        s.alive = 0
+    return s
 
-    # ---------------- free flight to the next event (through null interfaces)
-    slot = WALKS_PER_EVENT * (depth % GRAD_SEGMENT)      # this event's walks in `log`: slot + 0, 1, 2
-    outcome, face, t_d, medium, logw, span, rng = logged_walk(geo, media, log, slot, o, d, medium, o_face,
-                                                              1.0e30, 1, rng)
-    # ---------------- equiangular sample of the direct light in the flight's first medium segment
-    span = equiangular_span(media, wp.where(depth + 1 < opt.max_depth, opt.equiangular, 0), span)
-    if span.medium >= 0:
-        ea, rng = equiangular_nee(geo, media, em, log, slot + 2, o, d, span, rng)
-        L = L + wp.cw_mul(beta, ea)
-    beta = wp.cw_mul(beta, exp3(logw))
-    wi_view = -d                                   # toward the previous vertex
-    show = 1
-    if depth == 0 and opt.hide_emitters == 1:
-        show = 0
 
-    if outcome == WALK_ESCAPED:
-        # ---------------- environment emission
-        if em.env >= 0 and show == 1:
-            mis = float(1.0)
-            if count_direct == 0:
-                mis = power_heuristic(last_pdf, environment_pdf(em))
-            L = L + wp.cw_mul(beta, em.radiance[em.env]) * mis
-        alive = 0
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
-               VERTEX_ESCAPED, o, beta, medium, -1, depth
+@wp.func
+def shows_emitters(opt: Options, depth: int) -> int:
+    """0 where emitters seen directly from the camera are hidden (hide_emitters)."""
+    return wp.where(depth == 0 and opt.hide_emitters == 1, 0, 1)
 
-    if outcome == WALK_MEDIUM:
-        # ---------------- real collision in a medium: weight σs(x) (the walk gave T / p)
-        x = o + t_d * d
-        albedo = albedo_at(media, medium, x)
-        beta = wp.cw_mul(beta, wp.cw_mul(albedo, sigma_t_at(media, medium, x)))
-        v_beta = beta
-        depth = depth + 1
-        if depth >= opt.max_depth:
-            alive = 0
-            return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
-                   VERTEX_MEDIUM, x, beta, medium, -1, depth - 1
-        g = media.g[medium]
-        g_d = detach_f(g)
-        ptype = media.phase_type[medium]
-        nee, rng = medium_nee(geo, media, em, log, slot + 1, x, wi_view, medium, span, t_d, rng)
-        L = L + wp.cw_mul(beta, nee)
-        # ---------------- phase sampling: weight fp(π) / fp_detached
-        u = wp.vec2(wp.randf(rng), wp.randf(rng))
-        wo = phase_sample(ptype, g_d, detach_v(wi_view), u)
-        pdf_p = phase_eval(ptype, g_d, detach_v(wi_view), wo)
-        fp_wo = phase_eval(ptype, g, wi_view, wo)
-        beta = beta * (fp_wo / pdf_p)
-        # MIS state for an emitter hit next: live, like NEE's weight (area_emitter_pdf)
-        last_pos = x
-        last_pdf = fp_wo
-        count_direct = 0
-        return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, -1, rng, \
-               VERTEX_MEDIUM, x, v_beta, medium, -1, depth - 1
 
-    # ---------------- surface: recompute the hit from the live vertices
-    t, b1, b2 = ray_triangle(o, d, geo.vertices[geo.indices[3 * face + 0]],
-                             geo.vertices[geo.indices[3 * face + 1]],
-                             geo.vertices[geo.indices[3 * face + 2]])
-    x = o + t * d
+@wp.func(inline=True)
+def escape(em: Emitters, opt: Options, s: PathState, flight_beta: wp.vec3):
+    """The free flight left the scene: environment emission, MIS against NEE. Returns (s, vertex)."""
+    if em.env >= 0 and shows_emitters(opt, s.depth) == 1:
+        mis = float(1.0)
+        if s.count_direct == 0:
+            mis = power_heuristic(s.last_pdf, environment_pdf(em))
+        s.L = s.L + wp.cw_mul(s.beta, em.radiance[em.env]) * mis
+    s.alive = 0
+    return s, event_vertex(VERTEX_ESCAPED, s.o, s, flight_beta, -1)
+
+
+@wp.func(inline=True)
+def medium_event(geo: Geometry, media: Media, em: Emitters, opt: Options, log: WalkLog, slot: int,
+                 s: PathState, t: float, span: FlightSpan, flight_beta: wp.vec3):
+    """A real collision at x = o + t d in a medium: weight σs(x) (the walk gave T / p), NEE,
+    and phase sampling with weight fp(π) / fp_detached. Returns (s, vertex)."""
+    x = s.o + t * s.d
+    wi_view = -s.d                                 # toward the previous vertex
+    medium = s.medium
+    s.beta = wp.cw_mul(s.beta, wp.cw_mul(albedo_at(media, medium, x), sigma_t_at(media, medium, x)))
+    v = event_vertex(VERTEX_MEDIUM, x, s, flight_beta, -1)
+    s.depth = s.depth + 1
+    if s.depth >= opt.max_depth:
+        s.alive = 0
+        return s, v
+    g = media.g[medium]
+    g_d = detach_f(g)
+    ptype = media.phase_type[medium]
+    rng = s.rng
+    nee, rng = medium_nee(geo, media, em, log, slot + 1, x, wi_view, medium, span, t, rng)
+    s.L = s.L + wp.cw_mul(s.beta, nee)
+    u = wp.vec2(wp.randf(rng), wp.randf(rng))
+    wo = phase_sample(ptype, g_d, detach_v(wi_view), u)
+    pdf_p = phase_eval(ptype, g_d, detach_v(wi_view), wo)
+    fp_wo = phase_eval(ptype, g, wi_view, wo)
+    s.beta = s.beta * (fp_wo / pdf_p)
+    # MIS state for an emitter hit next: live, like NEE's weight (area_emitter_pdf)
+    s.last_pos = x
+    s.last_pdf = fp_wo
+    s.count_direct = 0
+    s.o = x
+    s.d = wo
+    s.o_face = -1
+    s.rng = rng
+    return s, v
+
+
+@wp.func(inline=True)
+def surface_event(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options, log: WalkLog,
+                  slot: int, s: PathState, face: int, flight_beta: wp.vec3):
+    """A surface hit, recomputed from the live vertices: emission of a hit emitter (MIS
+    against NEE), NEE, and BSDF sampling. Returns (s, vertex)."""
+    t, b1, b2 = ray_triangle(s.o, s.d, geo.vertices[geo.indices[3 * face + 0]],
+                             geo.vertices[geo.indices[3 * face + 1]], geo.vertices[geo.indices[3 * face + 2]])
+    x = s.o + t * s.d
+    wi_view = -s.d
     n_s = shading_normal(geo, face, b1, b2)
     shape = geo.tri_shape[face]
-    v_beta = beta                                  # throughput arriving at x
-    v_medium = medium                              # the medium the ray arrived through
-
-    # ---------------- emission of a hit emitter (one-sided), MIS against NEE
+    v = event_vertex(VERTEX_SURFACE, x, s, flight_beta, face)
+    # emission of a hit emitter (one-sided)
     e = geo.shape_emitter[shape]
-    if e >= 0 and show == 1:
+    if e >= 0 and shows_emitters(opt, s.depth) == 1:
         if wp.dot(n_s, wi_view) > 0.0:
             mis = float(1.0)
-            if count_direct == 0:
-                mis = power_heuristic(last_pdf, area_emitter_pdf(geo, em, e, face, last_pos, x, n_s))
-            L = L + wp.cw_mul(beta, em.radiance[e]) * mis
-
+            if s.count_direct == 0:
+                mis = power_heuristic(s.last_pdf, area_emitter_pdf(geo, em, e, face, s.last_pos, x, n_s))
+            s.L = s.L + wp.cw_mul(s.beta, em.radiance[e]) * mis
     b = geo.shape_bsdf[shape]
     frame = coordinate_system(n_s)
-    frame_d = coordinate_system(detach_v(n_s))
     wi_loc = to_local(frame, wi_view)
-    wi_loc_d = detach_v(wi_loc)
-
-    # ---------------- next-event estimation: fs|cos| · Le G / p · T · w_mis
-    if depth + 1 < opt.max_depth:
+    rng = s.rng
+    # next-event estimation: fs|cos| · Le G / p · T · w_mis
+    if s.depth + 1 < opt.max_depth:
         wl, dist, le_w, pdf_l, rng = sample_emitter(geo, em, x, rng)
         wl_loc = to_local(frame, wl)
         f = bsdf_eval(bsdfs, b, wi_loc, wl_loc)
         if le_w[0] + le_w[1] + le_w[2] > 0.0 and f[0] + f[1] + f[2] > 0.0:
             T, rng = transmittance(geo, media, log, slot + 1, x, wl, dist,
-                                   medium_after(geo, face, detach_v(wl), medium), face, rng)
+                                   medium_after(geo, face, detach_v(wl), s.medium), face, rng)
             mis = float(1.0)
             if pdf_l > 0.0:
                 mis = power_heuristic(pdf_l, bsdf_pdf(bsdfs, b, wi_loc, wl_loc))   # live, as pdf_l
-            L = L + wp.cw_mul(wp.cw_mul(beta, f), wp.cw_mul(T, le_w)) * mis
-
-    # ---------------- BSDF sampling: weight f(π)|cos| / p_detached
+            s.L = s.L + wp.cw_mul(wp.cw_mul(s.beta, f), wp.cw_mul(T, le_w)) * mis
+    # BSDF sampling: weight f(π)|cos| / p_detached
     u_lobe = wp.randf(rng)
     u = wp.vec2(wp.randf(rng), wp.randf(rng))
-    bs = bsdf_sample(bsdfs, b, wi_loc_d, u_lobe, u)
+    bs = bsdf_sample(bsdfs, b, detach_v(wi_loc), u_lobe, u)
     bs.wo = detach_v(bs.wo)
     bs.pdf = detach_f(bs.pdf)
+    s.rng = rng
     if bs.pdf <= 0.0:
-        alive = 0
-        return o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng, \
-               VERTEX_SURFACE, x, v_beta, v_medium, face, depth
-    wo = to_world(frame_d, bs.wo)
+        s.alive = 0
+        return s, v
+    wo = to_world(coordinate_system(detach_v(n_s)), bs.wo)
     if bs.delta == 1:
         # a deterministic direction: follows the live normal and live wi
         bs_live = bsdf_sample(bsdfs, b, wi_loc, u_lobe, u)
         wo = to_world(frame, bs_live.wo)
-        beta = wp.cw_mul(beta, bsdf_delta_weight(bsdfs, b, wi_loc, bs_live.wo, bs.lobe)) / bs.pdf
-        last_pdf = bs.pdf              # unused: count_direct = 1
+        s.beta = wp.cw_mul(s.beta, bsdf_delta_weight(bsdfs, b, wi_loc, bs_live.wo, bs.lobe)) / bs.pdf
+        s.last_pdf = bs.pdf            # unused: count_direct = 1
     else:
         wo_loc = to_local(frame, wo)
-        beta = wp.cw_mul(beta, bsdf_eval(bsdfs, b, wi_loc, wo_loc)) / bs.pdf
-        last_pdf = bsdf_pdf(bsdfs, b, wi_loc, wo_loc)     # live MIS state, as for media
-    medium = medium_after(geo, face, detach_v(wo), medium)
-    depth = depth + 1
-    last_pos = x
-    count_direct = bs.delta
-    return x, wo, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, face, rng, \
-           VERTEX_SURFACE, x, v_beta, v_medium, face, depth - 1
+        s.beta = wp.cw_mul(s.beta, bsdf_eval(bsdfs, b, wi_loc, wo_loc)) / bs.pdf
+        s.last_pdf = bsdf_pdf(bsdfs, b, wi_loc, wo_loc)     # live MIS state, as for media
+    s.medium = medium_after(geo, face, detach_v(wo), s.medium)
+    s.depth = s.depth + 1
+    s.last_pos = x
+    s.count_direct = bs.delta
+    s.o = x
+    s.d = wo
+    s.o_face = face
+    return s, v
 
+
+@wp.func
+def bounce(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options, log: WalkLog,
+           s: PathState):
+    """One step of the path s: from its ray (o, d) to the next scattering event and past it.
+    Returns (the state after the event, the Vertex it reached).
+
+    Callers call it for live paths only (s.alive = 1). The event's free flight, its
+    next-event walk and its equiangular sample's walk are slots 3 (depth mod GRAD_SEGMENT)
+    + 0, 1, 2 of `log` (logged_walk): distinct for the GRAD_SEGMENT events of a launch.
+    """
+    s = roulette(opt, s)
+    flight_beta = s.beta
+    if s.alive == 0:
+        return s, event_vertex(VERTEX_NONE, s.o, s, flight_beta, -1)
+    # free flight to the next event through null interfaces: β ← β T / p, and the
+    # equiangular sample of direct light in its first medium segment
+    slot = WALKS_PER_EVENT * (s.depth % GRAD_SEGMENT)
+    rng = s.rng
+    outcome, face, t, medium, logw, span, rng = logged_walk(geo, media, log, slot, s.o, s.d, s.medium, s.o_face,
+                                                            1.0e30, 1, rng)
+    span = equiangular_span(media, wp.where(s.depth + 1 < opt.max_depth, opt.equiangular, 0), span)
+    if span.medium >= 0:
+        ea, rng = equiangular_nee(geo, media, em, log, slot + 2, s.o, s.d, span, rng)
+        s.L = s.L + wp.cw_mul(s.beta, ea)
+    s.beta = wp.cw_mul(s.beta, exp3(logw))
+    s.medium = medium
+    s.rng = rng
+    # the event: its outputs are bounce's (not replayed in bounce's adjoint, see below)
+    if outcome == WALK_ESCAPED:
+        s, v = escape(em, opt, s, flight_beta)
+        return s, v
+    if outcome == WALK_MEDIUM:
+        s, v = medium_event(geo, media, em, opt, log, slot, s, t, span, flight_beta)
+        return s, v
+    s, v = surface_event(geo, bsdfs, media, em, opt, log, slot, s, face, flight_beta)
+    return s, v
+
+
+# The events' outputs are bounce's outputs, so in bounce's adjoint nothing reads them: their
+# replay there would only repeat the forward pass that their own adjoints replay again
+# (docs/warp-notes.md, "Every level of nesting replays").
+for _event in (escape, medium_event, surface_event):
+    _event.skip_replay = True
 
 # The same bounce, force-inlined, for the forward-only dynamic loop of `radiance`: an
 # inlined call copies none of the scene structs (several KB a call when it is not).
@@ -311,15 +451,21 @@ bounce_inlined = wp.func(bounce.func, name="bounce_inlined", inline=True)
 
 
 @wp.func
-def sample_start(cam: Camera, opt: Options, pixel: int, s: int):
-    """Random state and primary ray of sample s of a pixel (box filter over the pixel)."""
-    rng = wp.rand_init(int(wp.rand_init(opt.seed, pixel)), s)
-    px = pixel % cam.width
-    py = pixel / cam.width
-    x = float(px) + wp.randf(rng)
-    y = float(py) + wp.randf(rng)
+def film_sample(cam: Camera, seed: int, pixel: int, s: int):
+    """Random state and film point of sample s of a pixel (box filter over the pixel):
+    (x, y, rng), in pixels."""
+    rng = wp.rand_init(int(wp.rand_init(seed, pixel)), s)
+    x = float(pixel % cam.width) + wp.randf(rng)
+    y = float(pixel / cam.width) + wp.randf(rng)
+    return x, y, rng
+
+
+@wp.func
+def camera_sample(cam: Camera, opt: Options, pixel: int, s: int) -> PathState:
+    """The state of sample s of a pixel at the camera."""
+    x, y, rng = film_sample(cam, opt.seed, pixel, s)
     o, d = camera_ray(cam, x, y)
-    return o, d, rng
+    return camera_state(o, d, cam.medium, rng)
 
 
 @wp.func
@@ -331,26 +477,14 @@ def primal_log() -> WalkLog:
 
 
 @wp.func
-def radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-             o: wp.vec3, d: wp.vec3, medium: int, depth: int, o_face: int, count_direct: int,
-             last_pos: wp.vec3, last_pdf: float, rng: wp.uint32):
-    """Primal radiance estimate arriving at o from direction -d: the path from (o, d) on,
-    with `depth` scattering events already behind it (forward only, dynamic loop).
-
-    `count_direct`, `last_pos`, `last_pdf` are the MIS state of the vertex at o (see
-    `bounce`). Used for camera paths and for the side paths of boundary terms.
-    Returns (L (RGB), rng).
-    """
-    beta = wp.vec3(1.0)
-    L = wp.vec3(0.0)
-    alive = int(1)
+def radiance(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options, s: PathState):
+    """Primal radiance estimate arriving at s.o from direction -s.d: the path s on to its end
+    (forward only, dynamic loop). Used for camera paths and for the side paths of boundary
+    terms (`camera_state`, `scattered_state`). Returns (L (RGB), rng)."""
     log = primal_log()                             # forward only: nothing recorded or differentiated
-    while alive == 1:
-        (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
-         v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce_inlined(
-            geo, bsdfs, media, em, opt, log,
-            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
-    return L, rng
+    while s.alive == 1:
+        s, v = bounce_inlined(geo, bsdfs, media, em, opt, log, s)
+    return s.L, s.rng
 
 
 # radiance, force-inlined into the render kernel's loop over samples: one call a sample
@@ -369,8 +503,7 @@ def render_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: 
     pixel = opt.pixel_begin + tid
     acc = wp.vec3(0.0)
     for s in range(opt.spp):
-        o, d, rng = sample_start(cam, opt, pixel, s)
-        L, rng = radiance_inlined(geo, bsdfs, media, em, opt, o, d, cam.medium, 0, -1, 1, o, 0.0, rng)
+        L, rng = radiance_inlined(geo, bsdfs, media, em, opt, camera_sample(cam, opt, pixel, s))
         acc = acc + L
     image[tid] = acc / float(opt.spp)
 
@@ -390,60 +523,22 @@ def _path_segment_kernel(forward_only: bool):
                     geo, bsdfs, media, em, cam = read_pixel_copies(pc, i / opt.sample_count, geo, bsdfs,
                                                                    media, em, cam)
                 if first == 1:
-                    pixel = opt.pixel_begin + i / opt.sample_count
-                    o, d, rng = sample_start(cam, opt, pixel, opt.sample_begin + i % opt.sample_count)
-                    beta = wp.vec3(1.0)
-                    L = wp.vec3(0.0)
-                    medium = cam.medium
-                    depth = int(0)
-                    alive = int(1)
-                    last_pos = detach_v(o)
-                    last_pdf = float(0.0)
-                    count_direct = int(1)
-                    o_face = int(-1)
+                    s = camera_sample(cam, opt, opt.pixel_begin + i / opt.sample_count,
+                                      opt.sample_begin + i % opt.sample_count)
                 else:
-                    o = s_in.o[i]
-                    d = s_in.d[i]
-                    beta = s_in.beta[i]
-                    L = s_in.L[i]
-                    medium = s_in.medium[i]
-                    depth = s_in.depth[i]
-                    alive = s_in.alive[i]
-                    last_pos = s_in.last_pos[i]
-                    last_pdf = s_in.last_pdf[i]
-                    count_direct = s_in.count_direct[i]
-                    o_face = s_in.o_face[i]
-                    rng = s_in.rng[i]
+                    s = load_state(s_in, i)
                 if wp.static(forward_only):
                     # a dynamic loop of the inlined bounce: no struct copies, one copy of the code
                     k = int(0)
-                    while k < GRAD_SEGMENT and alive == 1:
-                        (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng,
-                         v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce_inlined(
-                            geo, bsdfs, media, em, opt, log,
-                            o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face, rng)
+                    while k < GRAD_SEGMENT and s.alive == 1:
+                        s, v = bounce_inlined(geo, bsdfs, media, em, opt, log, s)
                         k = k + 1
                 else:
                     # unrolled, which Warp's adjoint replays exactly; bounce out of line (compile time)
                     for k in range(GRAD_SEGMENT):
-                        if alive == 1:      # an ended path costs nothing more (structs are passed by value)
-                            (o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face,
-                             rng, v_kind, v_pos, v_beta, v_medium, v_face, v_depth) = bounce(
-                                geo, bsdfs, media, em, opt, log,
-                                o, d, beta, L, medium, depth, alive, last_pos, last_pdf, count_direct, o_face,
-                                rng)
-                s_out.o[i] = o
-                s_out.d[i] = d
-                s_out.beta[i] = beta
-                s_out.L[i] = L
-                s_out.medium[i] = medium
-                s_out.depth[i] = depth
-                s_out.alive[i] = alive
-                s_out.last_pos[i] = last_pos
-                s_out.last_pdf[i] = last_pdf
-                s_out.count_direct[i] = count_direct
-                s_out.o_face[i] = o_face
-                s_out.rng[i] = rng
+                        if s.alive == 1:    # an ended path costs nothing more (structs are passed by value)
+                            s, v = bounce(geo, bsdfs, media, em, opt, log, s)
+                store_state(s_out, i, s)
 
     name = "path_forward_kernel" if forward_only else "path_segment_kernel"
     return wp.kernel(path_segment, name=name, enable_backward=not forward_only)
