@@ -43,7 +43,7 @@ import warp as wp
 from .bsdf import BSDFs
 from .camera import Camera, camera_ray
 from .crossings import crossing_terms, surface_end_term
-from .edges import Cones, Edges, edge_view
+from .edges import edge_view
 from .emitters import Emitters
 from .geometry import Geometry
 from .linear import (MODE_FORWARD, MODE_REVERSE, BoundaryOptions, Linear, MovingVertex, Segment,
@@ -52,7 +52,7 @@ from .media import Media
 from .sampling import cdf_index
 from .shadow_volumes import shadow_segment
 from .shadows import SHADOW_VERTEX_SEED, Shadows, shadow_vertex
-from .refraction import Slabs, behind_slab, slab_point, slab_turn, slab_turn_adjoint
+from .refraction import EdgeSet, Slabs, behind_slab, slab_point, slab_turn, slab_turn_adjoint
 from .tangents import (camera_ray_adjoint, edge_point_adjoint, edge_point_flow, finite3, hit_adjoint, project,
                        project_adjoint, project_tangent)
 from .vertex_edges import edge_vertex, vertex_edges
@@ -93,8 +93,7 @@ class CameraEdges:
 
 @wp.func
 def vertex_terms(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                 bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones, lin: Linear, seg: Segment,
-                 v: MovingVertex, rng: wp.uint32):
+                 bopt: BoundaryOptions, es: EdgeSet, lin: Linear, seg: Segment, v: MovingVertex, rng: wp.uint32):
     """The terms of one camera path segment seg and of the vertex v at its end: (C) at the
     interfaces it crossed and at its moving end on a surface, (B) at v. Returns (forward:
     their sum (RGB); reverse: the adjoints (g_y, g_t, g_o, g_d) they give v's position, its
@@ -118,7 +117,7 @@ def vertex_terms(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: O
         include_static = wp.where(v.moving == 1 or bopt.emitters_move == 1, 1, 0)
         ev, has_edges = edge_vertex(geo, bsdfs, media, opt, v, -seg.d, include_static)
         if has_edges == 1:
-            c, g_y, rng = vertex_edges(geo, bsdfs, media, em, opt, bopt, edges, sl, cones, lin, ev, rng)
+            c, g_y, rng = vertex_edges(geo, bsdfs, media, em, opt, bopt, es, lin, ev, rng)
             contrib = contrib + c
     return contrib, g_y, g_t, g_o, g_d, rng
 
@@ -176,8 +175,8 @@ def sweep_back(geo: Geometry, bsdfs: BSDFs, lin: Linear, scratch: Scratch, base:
 
 @wp.kernel(enable_backward=False)
 def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
-                         opt: Options, bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones,
-                         lin: Linear, sh: Shadows, scratch: Scratch):
+                         opt: Options, bopt: BoundaryOptions, es: EdgeSet, lin: Linear, sh: Shadows,
+                         scratch: Scratch):
     """Terms (B) at path vertices and (C), `bopt.spp` camera paths per pixel.
 
     One thread per pixel from bopt.pixel_begin on; lin.adj and lin.image hold this
@@ -208,8 +207,8 @@ def boundary_path_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
                 v = moving_vertex(geo, lin, bopt.mode, seg, vtx, adj)
                 # the vertex's own random stream, so that its terms leave the path's alone
                 rng_b = wp.rand_init(int(wp.rand_init(int(wp.rand_init(bopt.seed + VERTEX_EDGE_SEED, pixel)), s)), n_v)
-                c, g_y, g_t, g_o, g_d, rng_b = vertex_terms(geo, bsdfs, media, em, opt, bopt, edges, sl, cones,
-                                                            lin, seg, v, rng_b)
+                c, g_y, g_t, g_o, g_d, rng_b = vertex_terms(geo, bsdfs, media, em, opt, bopt, es, lin, seg, v,
+                                                            rng_b)
                 acc = acc + c
                 # the shadow lines of point and spot lights seen from the vertex, and their
                 # wedges crossed by the segment (kernels/shadow_volumes.py)
@@ -325,9 +324,8 @@ def camera_edge_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
 
 @wp.kernel(enable_backward=False)
 def camera_slab_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
-                       opt: Options, bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones,
-                       lin: Linear):
-    """Term (B) at the camera through the slabs sl (kernels/refraction.py): one thread per
+                       opt: Options, bopt: BoundaryOptions, es: EdgeSet, lin: Linear):
+    """Term (B) at the camera through the slabs es.slabs (kernels/refraction.py): one thread per
     sample from bopt.sample_begin on, bopt.n_camera in all. An edge point seen from the camera's
     origin through a slab gives the film point q of its direction; ΔL from two camera rays
     at ±eps_px across the curve's film tangent T = DΠ τ, times ℓ = rot(T)·q̇, with q̇ the
@@ -335,7 +333,7 @@ def camera_slab_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
     i = bopt.sample_begin + wp.tid()
     rng = wp.rand_init(int(wp.rand_init(bopt.seed + SLAB_CAMERA_SEED, 0)), i)
     o = cam.frame[0]
-    e, t, sv, pdf, rng = slab_point(geo, edges, sl, edge_view(o, bopt.cam_moves), cones, rng)
+    e, t, sv, pdf, rng = slab_point(geo, es, edge_view(o, bopt.cam_moves), rng)
     if sv.ok == -1:
         wp.atomic_add(lin.stats, 0, 1)
     if e < 0 or sv.ok != 1 or pdf <= 0.0 or wp.dot(sv.w, cam.frame[3]) <= 0.0:
@@ -353,8 +351,8 @@ def camera_slab_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, 
     if finite3(W) == 0:
         wp.atomic_add(lin.stats, 0, 1)
         return
-    ia = edges.v0[e]
-    ib = edges.v1[e]
+    ia = es.edges.v0[e]
+    ib = es.edges.v1[e]
     if bopt.mode == MODE_FORWARD:
         o_dot = lin.cam_vel[0]
         w_dot = slab_turn(sv, edge_point_flow(lin.vel, ia, ib, t) - o_dot)

@@ -33,15 +33,7 @@ from .geometry import Geometry
 from .media import Media, albedo_at, exp3, sigma_t_at
 from .phase import phase_eval
 from .sampling import power_heuristic
-from .walk import WALK_REACHED, FlightSpan, WalkLog, boundary_log_weight, flight_pdf, logged_walk
-
-
-@wp.func
-def no_span() -> FlightSpan:
-    """The FlightSpan of a point that no free flight reached (no equiangular sampling)."""
-    span = FlightSpan()
-    span.medium = -1
-    return span
+from .walk import WALK_REACHED, FlightSpan, WalkLog, boundary_log_weight, flight_pdf, logged_walk, no_span
 
 
 @wp.func

@@ -39,6 +39,17 @@ class Slabs:
     shape: wp.array(dtype=int)      # the dielectric shape it belongs to
 
 
+@wp.struct
+class EdgeSet:
+    """What edge sampling at a point reads: the edge table with its tree, the emitters'
+    cones that guide the choice, and the slabs edges are also seen through. Functions that
+    walk the tree take `edges` and `cones` alone: structs are passed by value, and the walk
+    copies its arguments at every call (docs/warp-notes.md)."""
+    edges: Edges
+    cones: Cones
+    slabs: Slabs
+
+
 @wp.func
 def behind_slab(geo: Geometry, sl: Slabs, y: wp.vec3, p: wp.vec3, skip_face: int) -> int:
     """1 if the straight segment from y to p first meets a face of a slab's shape. The
@@ -154,20 +165,22 @@ def slab_turn_adjoint(sv: SlabView, g: wp.vec3) -> wp.vec3:
 
 
 @wp.func
-def slab_point(geo: Geometry, edges: Edges, sl: Slabs, view: EdgeView, cones: Cones, rng: wp.uint32):
-    """An edge point seen from view.y through one of the slabs sl, picked uniformly: (edge
+def slab_point(geo: Geometry, es: EdgeSet, view: EdgeView, rng: wp.uint32):
+    """An edge point seen from view.y through one of the slabs es.slabs, picked uniformly: (edge
     or -1, t on it, the SlabView, its density in slab × edge length, rng). Every edge is
     drawn (any_edge); a sample whose edge is no candidate from the shifted ray's origin has
     ok = 0."""
+    edges = es.edges
+    sl = es.slabs
     view.any_edge = 1
     sv = SlabView()
     sv.ok = 0
-    mix = arc_mixture(geo, edges, view, cones, 0.0)
+    mix = arc_mixture(geo, edges, view, es.cones, 0.0)
     j = wp.min(int(wp.randf(rng) * float(sl.count)), sl.count - 1)
     u = wp.vec3(wp.randf(rng), wp.randf(rng), wp.randf(rng))
     if mix.total <= 0.0:
         return -1, 0.0, sv, 0.0, rng
-    e, phi, pdf_arc = sample_arc(geo, edges, view, cones, mix, u)
+    e, phi, pdf_arc = sample_arc(geo, edges, view, es.cones, mix, u)
     if e < 0:
         return -1, 0.0, sv, 0.0, rng
     a, b = edge_endpoints(geo, edges, e)

@@ -73,6 +73,18 @@ class Shadows:
     in_media: int                         # 1: the term along medium segments (kernels/shadow_volumes.py)
 
 
+@wp.struct
+class ShadowPoint:
+    """A point on a shadow line (sample_shadow_point): row k's edge point q = a + t (b - a)
+    and the receiver point x where the ray from the light through q lands."""
+    k: int                  # the row (light, edge)
+    face: int               # the receiver's face, -1: the ray met no surface
+    t: float
+    x: wp.vec3              # on the face, live
+    b1: float               # x's barycentrics on the face
+    b2: float
+
+
 # ----------------------------------------------------------------------------- geometry
 @wp.func
 def shadow_geometry(p: wp.vec3, a: wp.vec3, b: wp.vec3, t: float, x: wp.vec3, n_r: wp.vec3):
@@ -161,7 +173,7 @@ def sample_shadow_point(geo: Geometry, em: Emitters, sh: Shadows, u: float, u_t:
     t = u_t, and the receiver: the first non-null surface along the ray from the light
     through q, past q.
 
-    Returns (k, face (-1: none), t, x (on the face, live), b1, b2 (its barycentrics))."""
+    Returns a ShadowPoint (face -1: none)."""
     k = shadow_row(sh, u)
     p = em.position[sh.light[k]]
     a = geo.vertices[sh.v0[k]]
@@ -178,7 +190,14 @@ def sample_shadow_point(geo: Geometry, em: Emitters, sh: Shadows, u: float, u_t:
                                   geo.vertices[geo.indices[3 * face + 1]],
                                   geo.vertices[geo.indices[3 * face + 2]])
         x = p + ts * dq
-    return k, face, u_t, x, b1, b2
+    sp = ShadowPoint()
+    sp.k = k
+    sp.face = face
+    sp.t = u_t
+    sp.x = x
+    sp.b1 = b1
+    sp.b2 = b2
+    return sp
 
 
 @wp.func
@@ -213,18 +232,20 @@ def side_transmittance(geo: Geometry, media: Media, p: wp.vec3, x: wp.vec3, offs
 
 
 @wp.func
-def nee_jump(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, e: int, face: int,
-             x: wp.vec3, b1: float, b2: float, wi_view: wp.vec3, medium: int, g_dir: wp.vec3,
-             eps: float, rng: wp.uint32):
-    """F(x⁻) - F(x⁺) for NEE toward point or spot light e at the receiver point x (on
-    `face`, barycentrics b1, b2, seen from wi_view through `medium`): F = fs|cos| I falloff
-    / |x - p|² · T(x±, p) with x± = x ± δ g_dir in the receiver's plane (δ = eps |x - p|),
+def nee_jump(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, sh: Shadows, sp: ShadowPoint,
+             wi_view: wp.vec3, medium: int, g_dir: wp.vec3, rng: wp.uint32):
+    """F(x⁻) - F(x⁺) for NEE toward the point or spot light of row sp.k at the receiver
+    point sp.x (seen from wi_view through `medium`): F = fs|cos| I falloff / |x - p|² ·
+    T(x±, p) with x± = x ± δ g_dir in the receiver's plane (δ = sh.eps |x - p|),
     g_dir the unit direction in which φ grows. fs, I, falloff and 1/r² are continuous across
     the line and taken at x; only the transmittance (visibility) is taken on both sides.
     Returns (jump RGB, rng)."""
+    e = sh.light[sp.k]
+    face = sp.face
+    x = sp.x
     b = geo.shape_bsdf[geo.tri_shape[face]]
     I, wl, r = point_light_value(em, e, x)
-    n_s = shading_normal(geo, face, b1, b2)
+    n_s = shading_normal(geo, face, sp.b1, sp.b2)
     frame = coordinate_system(n_s)
     f = bsdf_eval(bsdfs, b, to_local(frame, wi_view), to_local(frame, wl))
     jump = wp.vec3(0.0)
@@ -234,7 +255,7 @@ def nee_jump(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, e: int, fa
         return jump, rng
     n_g = face_normal(geo, face)
     lift = n_g * (wp.where(wp.dot(n_g, wl) > 0.0, 1.0, -1.0) * 1.0e-6 * (geo.scene_scale + r))
-    T, rng = side_transmittance(geo, media, em.position[e], x + lift, (eps * r) * g_dir,
+    T, rng = side_transmittance(geo, media, em.position[e], x + lift, (sh.eps * r) * g_dir,
                                 medium_after(geo, face, wl, medium), face, rng)
     return wp.cw_mul(wp.cw_mul(f, I), T), rng
 
@@ -250,14 +271,15 @@ def receiver_ok(bsdfs: BSDFs, geo: Geometry, face: int) -> int:
 
 # ----------------------------------------------------------------------------- the terms
 @wp.func
-def shadow_sample_weight(geo: Geometry, em: Emitters, sh: Shadows, k: int, t: float,
-                         x: wp.vec3, n_r: wp.vec3, J: float):
-    """|dx/dt| J_ξ / |P_r N| / P_k, and the unit direction ĝ in which φ grows along the
-    receiver (the rest of the weight, Y ΔF, is the caller's). Returns (weight, ĝ)."""
+def shadow_sample_weight(geo: Geometry, em: Emitters, sh: Shadows, sp: ShadowPoint, n_r: wp.vec3, J: float):
+    """|dx/dt| J_ξ / |P_r N| / P_k at the shadow point sp (receiver plane normal n_r), and the
+    unit direction ĝ in which φ grows along the receiver (the rest of the weight, Y ΔF, is
+    the caller's). Returns (weight, ĝ)."""
+    k = sp.k
     p = em.position[sh.light[k]]
     a = geo.vertices[sh.v0[k]]
     b = geo.vertices[sh.v1[k]]
-    N, speed, g = shadow_geometry(p, a, b, t, x, n_r)
+    N, speed, g = shadow_geometry(p, a, b, sp.t, sp.x, n_r)
     lg = wp.length(g)
     if lg <= 0.0 or not wp.isfinite(speed):
         return 0.0, wp.vec3(0.0)
@@ -312,24 +334,23 @@ def shadow_reverse(geo: Geometry, em: Emitters, sh: Shadows, g_vertices: wp.arra
 
 @wp.kernel(enable_backward=False)
 def shadow_camera_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, cam: Camera,
-                         opt: Options, bopt: BoundaryOptions, sh: Shadows,
-                         vel: wp.array(dtype=wp.vec3), cam_vel: wp.array(dtype=wp.vec3),
-                         adj_image: wp.array(dtype=wp.vec3),
-                         out_image: wp.array(dtype=wp.vec3),
-                         g_vertices: wp.array(dtype=wp.vec3), g_frame: wp.array(dtype=wp.vec3),
-                         stats: wp.array(dtype=int)):
+                         opt: Options, bopt: BoundaryOptions, sh: Shadows, lin: Linear):
     """Shadow lines seen from the camera: one thread per sample from bopt.sample_begin on,
     bopt.n_camera samples in all; each adds to the pixel that holds its receiver point.
 
-    Forward: out_image (all pixels) += ∂I/∂π·direction; reverse: adj_image (all pixels)
-    are the pixel adjoints, and g_vertices (V,), g_frame (4,), sh.g_light (E,) get theirs."""
+    Forward: lin.image (all pixels) += ∂I/∂π·direction for the velocities lin.vel and
+    lin.cam_vel; reverse: lin.adj (all pixels) are the pixel adjoints, and lin.g_vertices
+    (V,), lin.g_frame (4,), sh.g_light (E,) get theirs."""
     i = bopt.sample_begin + wp.tid()
     if opt.max_depth <= 1:                         # NEE at the first hit needs depth 0 + 1 < max_depth
         return
     rng = wp.rand_init(int(wp.rand_init(bopt.seed + SHADOW_CAMERA_SEED, 0)), i)
     u = wp.randf(rng)
     u_t = wp.randf(rng)
-    k, face, t, x, b1, b2 = sample_shadow_point(geo, em, sh, u, u_t)
+    sp = sample_shadow_point(geo, em, sh, u, u_t)
+    face = sp.face
+    x = sp.x
+    k = sp.k
     if face < 0:
         return
     if receiver_ok(bsdfs, geo, face) == 0:
@@ -353,13 +374,13 @@ def shadow_camera_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
         return
     Y = exp3(logw)
     n_r = face_normal(geo, face)
-    wgt, g_dir = shadow_sample_weight(geo, em, sh, k, t, x, n_r, camera_film_jacobian(cam, x, n_r))
+    wgt, g_dir = shadow_sample_weight(geo, em, sh, sp, n_r, camera_film_jacobian(cam, x, n_r))
     if wgt <= 0.0:
         return
-    dF, rng = nee_jump(geo, bsdfs, media, em, sh.light[k], face, x, b1, b2, -d, m, g_dir, sh.eps, rng)
+    dF, rng = nee_jump(geo, bsdfs, media, em, sh, sp, -d, m, g_dir, rng)
     W = wp.cw_mul(Y, dF) * (wgt / float(bopt.n_camera))
     if finite3(W) == 0:
-        wp.atomic_add(stats, 0, 1)
+        wp.atomic_add(lin.stats, 0, 1)
         return
     if W[0] == 0.0 and W[1] == 0.0 and W[2] == 0.0:
         return
@@ -368,11 +389,12 @@ def shadow_camera_kernel(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters
         o_dot = wp.vec3(0.0)
         d_dot = wp.vec3(0.0)
         if bopt.cam_moves == 1:
-            o_dot, d_dot = camera_ray_tangent(cam, cam_vel, q[0], q[1])
-        wp.atomic_add(out_image, pixel, W * shadow_forward(geo, em, sh, vel, k, face, xh, o, d, t_hit, o_dot, d_dot))
+            o_dot, d_dot = camera_ray_tangent(cam, lin.cam_vel, q[0], q[1])
+        wp.atomic_add(lin.image, pixel, W * shadow_forward(geo, em, sh, lin.vel, k, face, xh, o, d, t_hit, o_dot,
+                                                           d_dot))
     else:
-        g_o, g_d = shadow_reverse(geo, em, sh, g_vertices, k, face, xh, o, d, t_hit, wp.dot(adj_image[pixel], W))
-        camera_ray_adjoint(cam, g_frame, q[0], q[1], g_o, g_d)
+        g_o, g_d = shadow_reverse(geo, em, sh, lin.g_vertices, k, face, xh, o, d, t_hit, wp.dot(lin.adj[pixel], W))
+        camera_ray_adjoint(cam, lin.g_frame, q[0], q[1], g_o, g_d)
 
 
 @wp.func
@@ -408,7 +430,10 @@ def shadow_vertex(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
     for m in range(sh.samples):
         u = wp.randf(rng)
         u_t = wp.randf(rng)
-        k, face, t, x, b1, b2 = sample_shadow_point(geo, em, sh, u, u_t)
+        sp = sample_shadow_point(geo, em, sh, u, u_t)
+        k = sp.k
+        face = sp.face
+        x = sp.x
         if face >= 0 and face != y_face:
             if receiver_ok(bsdfs, geo, face) == 1:
                 v = x - y
@@ -428,10 +453,9 @@ def shadow_vertex(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: 
                     if outcome == WALK_REACHED:
                         Y = wp.cw_mul(wp.cw_mul(beta, f), exp3(logw))
                         n_r = face_normal(geo, face)
-                        wgt, g_dir = shadow_sample_weight(geo, em, sh, k, t, x, n_r, wp.abs(wp.dot(n_r, w)) / (r * r))
+                        wgt, g_dir = shadow_sample_weight(geo, em, sh, sp, n_r, wp.abs(wp.dot(n_r, w)) / (r * r))
                         if wgt > 0.0:
-                            dF, rng = nee_jump(geo, bsdfs, media, em, sh.light[k], face, x, b1, b2, -w, m_x,
-                                               g_dir, sh.eps, rng)
+                            dF, rng = nee_jump(geo, bsdfs, media, em, sh, sp, -w, m_x, g_dir, rng)
                             W = wp.cw_mul(Y, dF) * (wgt * inv_m)
                             if finite3(W) == 0:
                                 wp.atomic_add(stats, 0, 1)

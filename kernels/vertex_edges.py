@@ -20,14 +20,14 @@ import warp as wp
 
 from .bsdf import BSDFs, bsdf_eval, bsdf_pdf
 from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC, BSDF_DIFFUSE, BSDF_NULL, BSDF_PHONG, BSDF_ROUGHCONDUCTOR
-from .edges import ArcMixture, Cones, Edges, EdgeView, arc_mixture, arc_point, edge_endpoints, edge_view, sample_arc
+from .edges import ArcMixture, EdgeView, arc_mixture, arc_point, edge_endpoints, edge_view, sample_arc
 from .emitters import Emitters, area_emitter_pdf, environment_pdf
 from .geometry import Geometry, face_normal, medium_after, ray_triangle, shading_normal
 from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
 from .media import Media, exp3
 from .walk import WALK_REACHED, WALK_SURFACE, walk
 from .phase import phase_eval
-from .refraction import Slabs, behind_slab, slab_point
+from .refraction import EdgeSet, behind_slab, slab_point
 from .sampling import coordinate_system, power_heuristic, to_local
 from .tangents import edge_point_adjoint, edge_point_flow, finite3, light_flow, light_flow_adjoint
 from .volpath import VERTEX_SURFACE, Options, radiance, scattered_state
@@ -229,8 +229,7 @@ def jump_adjoint(geo: Geometry, g_vertices: wp.array(dtype=wp.vec3), jump: EdgeJ
 
 @wp.func
 def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones, lin: Linear, ev: EdgeVertex,
-                mix: ArcMixture, rng: wp.uint32):
+                bopt: BoundaryOptions, es: EdgeSet, lin: Linear, ev: EdgeVertex, mix: ArcMixture, rng: wp.uint32):
     """One edge sample of term (B) at ev.y: a point ω on an edge's arc from the mixture
     `mix` (density p(ω) per arc length), then
         W ℓ = β f / p(ω) · [L(ω - εN̂) - L(ω + εN̂)] · N̂·(ṗ - ẏ)/r
@@ -240,7 +239,8 @@ def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
     u_s = wp.randf(rng)
     u_e = wp.randf(rng)
     u_p = wp.randf(rng)
-    e, phi, pdf_arc = sample_arc(geo, edges, ev.view, cones, mix, wp.vec3(u_s, u_e, u_p))
+    edges = es.edges
+    e, phi, pdf_arc = sample_arc(geo, edges, ev.view, es.cones, mix, wp.vec3(u_s, u_e, u_p))
     if e < 0:
         return zero, zero, rng
     a, b = edge_endpoints(geo, edges, e)
@@ -248,8 +248,8 @@ def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
     f, pdf_c = scatter_value(bsdfs, media, ev, w)
     if not (f[0] + f[1] + f[2] > 0.0 and r > 0.0):
         return zero, zero, rng
-    if sl.count > 0:
-        if behind_slab(geo, sl, ev.y, a + t * (b - a), ev.face) == 1:
+    if es.slabs.count > 0:
+        if behind_slab(geo, es.slabs, ev.y, a + t * (b - a), ev.face) == 1:
             return zero, zero, rng
     # the two side paths, at ω ∓ εN̂, with the MIS state of a BSDF/phase sample from y
     w_m = wp.normalize(w - bopt.eps * nn)
@@ -290,8 +290,7 @@ def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
 
 @wp.func
 def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones, lin: Linear, ev: EdgeVertex,
-                rng: wp.uint32):
+                bopt: BoundaryOptions, es: EdgeSet, lin: Linear, ev: EdgeVertex, rng: wp.uint32):
     """One edge sample of term (B) at ev.y seen through a slab (kernels/refraction.py):
         W ℓ = β f / p_len · [L(ω - εN̂) - L(ω + εN̂)] · (ṗ - ẏ)·(ω × ê) / det F.
     No NEE share: a light sample from y stops at the slab's smooth dielectric.
@@ -299,7 +298,7 @@ def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
     zero = wp.vec3(0.0)
     view = ev.view
     view.use_hemi = 0              # f = 0 below the surface; the shift can lift an edge above it
-    e, t, sv, pdf, rng = slab_point(geo, edges, sl, view, cones, rng)
+    e, t, sv, pdf, rng = slab_point(geo, es, view, rng)
     if sv.ok == -1:
         wp.atomic_add(lin.stats, 0, 1)
     if e < 0 or sv.ok != 1 or pdf <= 0.0:
@@ -315,10 +314,10 @@ def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
     if finite3(W) == 0:
         wp.atomic_add(lin.stats, 0, 1)
         return zero, zero, rng
-    a, b = edge_endpoints(geo, edges, e)
+    a, b = edge_endpoints(geo, es.edges, e)
     u = wp.cross(sv.w, wp.normalize(b - a)) / sv.det
-    v0 = edges.v0[e]
-    v1 = edges.v1[e]
+    v0 = es.edges.v0[e]
+    v1 = es.edges.v1[e]
     if bopt.mode == MODE_FORWARD:
         return W * wp.dot(edge_point_flow(lin.vel, v0, v1, t) - ev.y_dot, u), zero, rng
     s = wp.dot(ev.adj, W)
@@ -328,8 +327,7 @@ def slab_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Op
 
 @wp.func
 def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                 bopt: BoundaryOptions, edges: Edges, sl: Slabs, cones: Cones, lin: Linear, ev: EdgeVertex,
-                 rng: wp.uint32):
+                 bopt: BoundaryOptions, es: EdgeSet, lin: Linear, ev: EdgeVertex, rng: wp.uint32):
     """Term (B) at the path vertex ev.y (docs/estimator.md §3.3), bopt.edge_samples samples,
     and as many again through the slabs (slab_sample) where the scene has any.
 
@@ -339,15 +337,15 @@ def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: O
     """
     contrib = wp.vec3(0.0)
     g_y = wp.vec3(0.0)
-    mix = arc_mixture(geo, edges, ev.view, cones, bopt.light_frac)
+    mix = arc_mixture(geo, es.edges, ev.view, es.cones, bopt.light_frac)
     if mix.total > 0.0:
         for m in range(bopt.edge_samples):
-            c, g, rng = edge_sample(geo, bsdfs, media, em, opt, bopt, edges, sl, cones, lin, ev, mix, rng)
+            c, g, rng = edge_sample(geo, bsdfs, media, em, opt, bopt, es, lin, ev, mix, rng)
             contrib = contrib + c
             g_y = g_y + g
-    if sl.count > 0:
+    if es.slabs.count > 0:
         for m in range(bopt.edge_samples):
-            c, g, rng = slab_sample(geo, bsdfs, media, em, opt, bopt, edges, sl, cones, lin, ev, rng)
+            c, g, rng = slab_sample(geo, bsdfs, media, em, opt, bopt, es, lin, ev, rng)
             contrib = contrib + c
             g_y = g_y + g
     return contrib, g_y, rng

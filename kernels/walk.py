@@ -11,12 +11,20 @@ out as a sum of g(prev + 1); a segment's -σt length got the next segment's medi
   medium and length; after the loop, `logged_walk` adds -(σt(π) - σt_detached) · length
   for each segment (zero in value, the derivative of -σt length, docs/estimator.md (A));
 - in a heterogeneous medium the tracking terms stay live in the loop, at live points
-  x = o + t d with t detached (the spatial form of (A));
+  x = o + t d with t detached (the spatial form of (A)). The tracking loop is written out
+  in `walk_loop`: in a function, even only its body, Warp's adjoint replays it with the
+  wrong random numbers (tests/test_parameters_fd.py). It reads the segment's medium from a
+  copy taken at the top of the iteration (`m_seg`): the adjoint runs the tracking loop
+  after replaying the whole outer iteration, when `medium` holds the next segment's
+  (tests/test_walk_records.py);
 - the distances to the crossed faces depend on the loop-carried face index, so they are
   detached in the loop and their motion is added after it: a segment boundary b between
   media with extinction σ⁻ and σ⁺ contributes (σ⁺(x_b) - σ⁻(x_b)) (b(π) - b_detached) to
   the log weight (zero in value; its derivative is ∂T/∂b = -σ T at each end of each
   segment).
+- Warp's adjoint of code *after* a dynamic loop, in the same function, sees the loop's
+  variables at their initial values (measured); returned from a call, they are
+  recomputed. So the loop is a function of its own, `walk_loop`.
 The loop records the first MAX_LIVE_CROSSINGS crossings and WALK_SEGMENTS segments; later
 ones are found again after it, one by one (`nth_crossing`): a dynamic `for k in
 range(...)` loop whose body depends only on k and the walk's inputs replays correctly in
@@ -172,24 +180,73 @@ def homogeneous_flight(media: Media, m: int, o_d: wp.vec3, t_cur: float, t_end: 
     return logw, collided, t_col, length, rng
 
 
+@wp.func
+def no_span() -> FlightSpan:
+    """The FlightSpan of a walk that met no homogeneous medium (or of a point no walk reached)."""
+    span = FlightSpan()
+    span.medium = -1
+    return span
+
+
+@wp.func
+def first_span(media: Media, medium: int, t_a: float, t_b: float, face_a: int) -> FlightSpan:
+    """The FlightSpan of the walk's first segment in a medium, [t_a, t_b] in `medium`
+    entered across face_a: none where that medium is heterogeneous."""
+    span = no_span()
+    if media.type[medium] == MEDIUM_HOMOGENEOUS:
+        span.t_a = t_a
+        span.t_b = t_b
+        span.face_a = face_a
+        span.medium = medium
+    return span
+
+
+@wp.func
+def segment_end(geo: Geometry, media: Media, face: int, t_hit: float, sampled: int, o_d: wp.vec3,
+                d_d: wp.vec3, medium: int, n_cross: int, c_face: crossing_faces, c_jump: crossing_jumps):
+    """The end of a walk's segment at (face, t_hit) (detached) where nothing in the medium
+    ended it: the walk escapes or reaches t_max (face = -1), stops at a non-null surface, or
+    crosses the index-matched interface into the next medium, recording the first
+    MAX_LIVE_CROSSINGS crossings (face, jump of σt).
+    Returns (outcome (-1: it goes on), the face it stopped at (-1: none), medium, n_cross,
+    c_face, c_jump)."""
+    if face < 0:
+        return wp.where(sampled == 1, WALK_ESCAPED, WALK_REACHED), -1, medium, n_cross, c_face, c_jump
+    if geo.shape_null[geo.tri_shape[face]] == 0:
+        return WALK_SURFACE, face, medium, n_cross, c_face, c_jump
+    m_next = medium_after(geo, face, d_d, medium)
+    x_c = o_d + t_hit * d_d
+    if n_cross < MAX_LIVE_CROSSINGS:
+        c_face[n_cross] = face
+        c_jump[n_cross] = detach_v(medium_sigma(media, m_next, x_c) - medium_sigma(media, medium, x_c))
+    outcome = int(-1)
+    if n_cross + 1 > STUCK_CROSSINGS:
+        outcome = WALK_SURFACE                 # a degenerate ray stuck in coplanar faces
+    return outcome, -1, m_next, n_cross + 1, c_face, c_jump
+
+
+@wp.func
+def record_segment(seg_medium: segment_media, seg_length: segment_lengths, n_cross: int, medium: int,
+                   length: float):
+    """The walk's records of its segments with segment n_cross (its medium, and its weighted
+    length, -1: not homogeneous) added. Slots start at (-1, 0). The last slot holds the last
+    segment, so there any segment writes; elsewhere only homogeneous ones (a write in every
+    tracking walk cost its adjoint 10 %, measured on a density grid)."""
+    seg = wp.min(n_cross, WALK_SEGMENTS - 1)
+    if length >= 0.0 or seg == WALK_SEGMENTS - 1:
+        seg_medium[seg] = medium
+        seg_length[seg] = wp.max(length, 0.0)
+    return seg_medium, seg_length
+
+
 @wp.func(inline=True)
 def walk_loop(geo: Geometry, media: Media,
               o: wp.vec3, d: wp.vec3, medium: int, start_face: int, t_max: float, sampled: int,
               rng: wp.uint32):
-    """The dynamic loop of `walk` (t_max detached: walk differentiates the end).
-
-    Returns walk's outputs, then the first MAX_LIVE_CROSSINGS crossings (face or -1, jump
-    of σt) and the number of crossings, then the medium and weighted length of the first
-    WALK_SEGMENTS - 1 segments and of the last one, for walk to differentiate, whether
-    a WalkRecord can replay the walk (only homogeneous segments, at most
-    MAX_LIVE_CROSSINGS crossings). The log weight of homogeneous segments is detached
-    here: Warp's adjoint of this loop gives a segment's -σt length the medium and start of
-    the *next* segment (measured: ∂/∂σt of nested fog cubes came out 3× too large, or
-    with the wrong sign), so logged_walk adds its derivative after the loop, and the end of
-    the walk's FlightSpan. A separate
-    function because Warp's adjoint of code *after* a dynamic loop, in the same function,
-    sees the loop's variables at their initial values (measured); returned from a call,
-    they are recomputed."""
+    """The dynamic loop of `walk` (t_max detached: walk differentiates the end; traps: the
+    module docstring). Returns walk's outputs, the first MAX_LIVE_CROSSINGS crossings (face
+    or -1, jump of σt), their number, the segments (`record_segment`), whether a WalkRecord
+    can replay the walk (homogeneous segments only, at most MAX_LIVE_CROSSINGS crossings), and the FlightSpan."""
     o_d = detach_v(o)
     d_d = detach_v(d)
     logw = wp.vec3(0.0)
@@ -204,40 +261,25 @@ def walk_loop(geo: Geometry, media: Media,
     seg_medium = segment_media(-1, -1, -1, -1, -1)
     seg_length = segment_lengths()
     replayable = int(1)
-    span = FlightSpan()
-    span.medium = -1
+    span = no_span()
     span_found = int(0)
     while outcome < 0:
         m_seg = medium          # this segment's medium (see the tracking below)
         face, t_hit = find_face(geo, o_d, d_d, t_cur, t_max, skip)
-        t_end = t_hit           # detached end of this segment
-        if face < 0 and sampled == 1:
-            t_end = 1.0e30
+        t_end = wp.where(face < 0 and sampled == 1, 1.0e30, t_hit)     # detached end of this segment
         if medium >= 0 and span_found == 0:
             span_found = 1
-            if media.type[medium] == MEDIUM_HOMOGENEOUS:
-                span.t_a = t_cur
-                span.t_b = t_end
-                span.face_a = wp.where(n_cross > 0, skip, -1)
-                span.medium = medium
+            span = first_span(media, medium, t_cur, t_end, wp.where(n_cross > 0, skip, -1))
         length = float(-1.0)    # the weighted length of a homogeneous segment; -1: not one
         if medium >= 0:
             if media.type[medium] == MEDIUM_HOMOGENEOUS:
-                # detached: the derivative of -σt length is added after the loop (logged_walk)
                 w, collided, t_col, length, rng = homogeneous_flight(media, medium, o_d, t_cur, t_end,
                                                                      face, sampled, rng)
-                if collided == 1:
-                    outcome = WALK_MEDIUM
-                    t_out = t_col
-                logw = logw + detach_v(w)
+                outcome = wp.where(collided == 1, WALK_MEDIUM, outcome)
+                t_out = wp.where(collided == 1, t_col, t_out)
+                logw = logw + detach_v(w)          # its derivative: after the loop (logged_walk)
             else:
-                # delta tracking (sampled) / ratio tracking (transmittance) with majorant μ.
-                # Written out here: moved into a function, even only its body, Warp's adjoint
-                # replays it with the wrong random numbers (measured: tests/test_parameters_fd.py).
-                # It reads m_seg, never `medium`: Warp's adjoint runs this inner loop after
-                # replaying the whole outer iteration, when `medium` already holds the next
-                # segment's (a density grid nested in fog got ∂/∂σt of the fog and lost its own,
-                # tests/test_walk_records.py; alone in vacuum, index -1 wrapped to itself).
+                # delta (sampled) / ratio (transmittance) tracking, majorant μ: written out, reads m_seg
                 replayable = 0
                 mu = wp.max(media.majorant[m_seg], 1.0e-30)
                 t = t_cur
@@ -267,35 +309,14 @@ def walk_loop(geo: Geometry, media: Media,
                             else:
                                 # null collision: weight (μ - σt(π)) / (μ (1 - P_real))
                                 logw = logw + log3((wp.vec3(mu) - sig) / (mu * (1.0 - p_real)))
-        # the segment's medium and weighted length (slots start at -1, 0): the last slot holds
-        # the last segment, so there any segment writes; elsewhere only homogeneous ones (a
-        # write in every tracking walk cost its adjoint 10 %, measured on a density grid)
-        seg = wp.min(n_cross, WALK_SEGMENTS - 1)
-        if length >= 0.0 or seg == WALK_SEGMENTS - 1:
-            seg_medium[seg] = medium
-            seg_length[seg] = wp.max(length, 0.0)
+        seg_medium, seg_length = record_segment(seg_medium, seg_length, n_cross, medium, length)
         if outcome < 0:
-            if face < 0:
-                outcome = wp.where(sampled == 1, WALK_ESCAPED, WALK_REACHED)
-            elif geo.shape_null[geo.tri_shape[face]] == 0:
-                outcome = WALK_SURFACE
-                face_out = face
-                t_out = t_hit
-            else:
-                # cross the index-matched interface
-                m_next = medium_after(geo, face, d_d, medium)
-                x_c = o_d + t_hit * d_d
-                if n_cross < MAX_LIVE_CROSSINGS:
-                    c_face[n_cross] = face
-                    c_jump[n_cross] = detach_v(medium_sigma(media, m_next, x_c) - medium_sigma(media, medium, x_c))
-                medium = m_next
-                t_cur = t_hit
-                skip = face
-                n_cross = n_cross + 1
-                if n_cross > STUCK_CROSSINGS:
-                    outcome = WALK_SURFACE     # a degenerate ray stuck in coplanar faces
-    if n_cross > MAX_LIVE_CROSSINGS:
-        replayable = 0
+            outcome, face_out, medium, n_cross, c_face, c_jump = segment_end(
+                geo, media, face, t_hit, sampled, o_d, d_d, medium, n_cross, c_face, c_jump)
+            t_out = wp.where(face_out >= 0, t_hit, t_out)
+        t_cur = t_hit
+        skip = face
+    replayable = wp.where(n_cross > MAX_LIVE_CROSSINGS, 0, replayable)
     return (outcome, face_out, t_out, medium, logw, rng, c_face, c_jump, n_cross,
             seg_medium, seg_length, replayable, span)
 

@@ -25,7 +25,7 @@ from . import kernel_cache
 from .edge_table import build_edge_arrays, build_edge_tree, vertex_range
 from .kernels import boundary as K
 from .kernels.edges import Cones, Edges
-from .kernels.refraction import Slabs
+from .kernels.refraction import EdgeSet, Slabs
 from .kernels.geometry import Geometry
 from .launch import row_chunks, run_tasks
 from .mirrors import MirrorWorld, Slab
@@ -207,7 +207,7 @@ def camera_edges(arrays, V: np.ndarray, frame: np.ndarray, width: int, height: i
 @dataclass
 class _LaunchInputs:
     """What every boundary launch of one `BoundaryTerms._run` reads besides the scene."""
-    cones: Cones                 # bounding spheres of the area emitters (_emitter_spheres)
+    edge_set: EdgeSet            # the edges, the area emitters' cones (_emitter_spheres), the slabs
     vel: wp.array                # velocities of the world vertices (forward mode)
     cam_vel: wp.array            # velocity of the camera frame (forward mode)
     light_vel: np.ndarray | None # velocity of the emitters' positions (forward mode)
@@ -295,6 +295,15 @@ class BoundaryTerms:
         b.max_vertices = SCRATCH_VERTICES
         return b
 
+    def _edge_set(self, V: np.ndarray) -> EdgeSet:
+        """The kernels' EdgeSet: the edges, the slabs, and the emitters' cones at the world
+        vertices V."""
+        es = EdgeSet()
+        es.edges = self.edges
+        es.cones = self._emitter_spheres(V)
+        es.slabs = self.slabs
+        return es
+
     def _emitter_spheres(self, V: np.ndarray) -> Cones:
         """Bounding spheres (centres, radii) of the area emitters' live triangles."""
         centres, radii = [], []
@@ -356,7 +365,7 @@ class BoundaryTerms:
                 setattr(scratch, field, wp.zeros(m, dtype=t, device=dev))
             wp.launch(K.boundary_path_kernel, dim=n, device=dev,
                       inputs=[self.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt,
-                              self.edges, self.slabs, io.cones, self._linear(io, a, outputs[:4]), sh, scratch])
+                              io.edge_set, self._linear(io, a, outputs[:4]), sh, scratch])
             if int(outputs[3].numpy()[1]) == 0:
                 return
             bopt.max_vertices *= 2
@@ -370,19 +379,22 @@ class BoundaryTerms:
         ds, dev = self.ds, self.device
         opt = make_options(self.scene, 1, self.seed, 0)
         bopt = self._bopt(mode, sample_begin=b0)
-        a = io.full_adj if io.full_adj is not None else wp.zeros(1, dtype=wp.vec3, device=dev)
-        kernel, table = ((K.camera_slab_kernel, [self.edges, self.slabs, io.cones]) if through_slabs
+        kernel, table = ((K.camera_slab_kernel, [io.edge_set]) if through_slabs
                          else (K.camera_edge_kernel, [io.camera_edges]))
         wp.launch(kernel, dim=b1 - b0, device=dev,
                   inputs=[self.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt, *table,
-                          self._linear(io, a, outputs[:4])])
+                          self._linear(io, self._film_adjoint(io), outputs[:4])])
 
     def _shadow_chunk(self, mode: int, b0: int, b1: int, io: _LaunchInputs, outputs: list) -> None:
         """warp_rte.shadows' camera term over samples [b0, b1) into outputs (image, gV, gF,
         stats, light adjoints)."""
         bopt = self._bopt(mode, sample_begin=b0)
         sh, outputs[4] = self.shadows.struct(io.light_vel)
-        self.shadows.launch_camera(bopt, b1 - b0, sh, io.vel, io.cam_vel, io.full_adj, outputs[:4])
+        self.shadows.launch_camera(bopt, b1 - b0, sh, self._linear(io, self._film_adjoint(io), outputs[:4]))
+
+    def _film_adjoint(self, io: _LaunchInputs) -> wp.array:
+        """The adjoints of all pixels for the camera terms (reverse mode), or a stand-in."""
+        return io.full_adj if io.full_adj is not None else wp.zeros(1, dtype=wp.vec3, device=self.device)
 
     def _linear(self, io: _LaunchInputs, adj: wp.array, outputs: list) -> K.Linear:
         """The kernels' Linear struct: what moves, the velocities, the pixel adjoints `adj`,
@@ -419,7 +431,7 @@ class BoundaryTerms:
             n_cam = self.sppe * self.W * self.H
             tasks += [("shadow", s0, min(s0 + CAMERA_CHUNK, n_cam)) for s0 in range(0, n_cam, CAMERA_CHUNK)]
         io = _LaunchInputs(
-            cones=self._emitter_spheres(ds.geometry.vertices.numpy().astype(np.float64)),
+            edge_set=self._edge_set(ds.geometry.vertices.numpy().astype(np.float64)),
             vel=wp.array(self.mirrors.extend(vel if vel is not None else zeros_v).astype(np.float32),
                          dtype=wp.vec3, device=dev),
             cam_vel=wp.array((cam_vel if cam_vel is not None else np.zeros((4, 3))).astype(np.float32),

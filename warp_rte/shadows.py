@@ -152,14 +152,10 @@ class ShadowTerms:
     def load(self) -> None:
         kernel_cache.load(K, self.device)
 
-    def launch_camera(self, bopt, n: int, sh: K.Shadows, vel: wp.array, cam_vel: wp.array,
-                      adj: wp.array | None, outputs: list) -> None:
-        """shadow_camera_kernel over n camera shadow samples from bopt.sample_begin on, into
-        outputs (image (pixels,), gV, gF, stats)."""
-        ds, dev = self.ds, self.device
+    def launch_camera(self, bopt, n: int, sh: K.Shadows, lin) -> None:
+        """shadow_camera_kernel over n camera shadow samples from bopt.sample_begin on, with
+        the velocities, pixel adjoints and outputs of `lin` (kernels/linear.py's Linear)."""
+        ds = self.ds
         opt = make_options(ds.scene, 1, bopt.seed, 0)
-        a = adj if adj is not None else wp.zeros(1, dtype=wp.vec3, device=dev)
-        wp.launch(K.shadow_camera_kernel, dim=n, device=dev,
-                  inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt, sh,
-                          vel, cam_vel, a],
-                  outputs=outputs)
+        wp.launch(K.shadow_camera_kernel, dim=n, device=self.device,
+                  inputs=[ds.geometry, ds.bsdfs, ds.media, ds.emitters, ds.camera, opt, bopt, sh, lin])
