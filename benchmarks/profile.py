@@ -6,7 +6,7 @@ Default scenes: S1, S3 (tests/data/refs) and the bundled fog_spot. Each part is 
 one thread (one Warp CPU launch is one thread), best of `--repeat`, and given in ns per
 sample and as a share of the full render:
 
-- camera rays: `sample_start` alone (random state, pixel jitter, the camera ray);
+- camera rays: `camera_sample` alone (random state, pixel jitter, the camera ray);
 - + first BVH query: the camera ray and `find_face` (one `wp.mesh_query_ray`, or more
   where a ray starts on a face it must skip);
 - + hit recomputation: and the distance, barycentrics and normal recomputed from the
@@ -45,20 +45,22 @@ from warp_rte.kernels.emitters import Emitters, sample_emitter  # noqa: E402
 from warp_rte.kernels.geometry import Geometry, find_face, ray_triangle, shading_normal  # noqa: E402
 from warp_rte.kernels.media import Media  # noqa: E402
 from warp_rte.kernels.walk import WalkLog, walk  # noqa: E402
-from warp_rte.kernels.volpath import Options, render_kernel, sample_start, transmittance  # noqa: E402
+from warp_rte.kernels.volpath import Options, camera_sample, render_kernel, transmittance  # noqa: E402
 
 
 @wp.kernel(enable_backward=False)
 def camera_kernel(cam: Camera, opt: Options, out: wp.array(dtype=wp.vec3)):
     tid = wp.tid()
-    o, d, rng = sample_start(cam, opt, opt.pixel_begin + tid / opt.spp, tid % opt.spp)
-    out[tid] = d
+    s = camera_sample(cam, opt, opt.pixel_begin + tid / opt.spp, tid % opt.spp)
+    out[tid] = s.d
 
 
 @wp.kernel(enable_backward=False)
 def query_kernel(geo: Geometry, cam: Camera, opt: Options, recompute: int, out: wp.array(dtype=wp.vec3)):
     tid = wp.tid()
-    o, d, rng = sample_start(cam, opt, opt.pixel_begin + tid / opt.spp, tid % opt.spp)
+    s = camera_sample(cam, opt, opt.pixel_begin + tid / opt.spp, tid % opt.spp)
+    o = s.o
+    d = s.d
     face, t = find_face(geo, o, d, 0.0, 1.0e30, -1)
     r = wp.vec3(t, 0.0, 0.0)
     if recompute == 1 and face >= 0:
@@ -73,8 +75,10 @@ def query_kernel(geo: Geometry, cam: Camera, opt: Options, recompute: int, out: 
 def flight_kernel(geo: Geometry, media: Media, em: Emitters, cam: Camera, opt: Options, nee: int,
                   out: wp.array(dtype=wp.vec3)):
     tid = wp.tid()
-    o, d, rng = sample_start(cam, opt, opt.pixel_begin + tid / opt.spp, tid % opt.spp)
-    outcome, face, t, medium, logw, rng = walk(geo, media, o, d, cam.medium, -1, 1.0e30, 1, rng)
+    s = camera_sample(cam, opt, opt.pixel_begin + tid / opt.spp, tid % opt.spp)
+    o = s.o
+    d = s.d
+    outcome, face, t, medium, logw, rng = walk(geo, media, o, d, cam.medium, -1, 1.0e30, 1, s.rng)
     r = logw
     if nee == 1 and t < 1.0e29:
         x = o + t * d
