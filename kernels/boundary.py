@@ -56,8 +56,8 @@ from .refraction import EdgeSet, Slabs, behind_slab, slab_point, slab_turn, slab
 from .tangents import (camera_ray_adjoint, edge_point_adjoint, edge_point_flow, finite3, hit_adjoint, project,
                        project_adjoint, project_tangent)
 from .vertex_edges import edge_vertex, vertex_edges
-from .volpath import (VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, Options, bounce, camera_state, film_sample,
-                      primal_log, radiance)
+from .path_state import VERTEX_MEDIUM, VERTEX_NONE, VERTEX_SURFACE, camera_state
+from .volpath import Options, bounce, film_sample, primal_log, radiance
 
 VERTEX_EDGE_SEED = wp.constant(7919)      # offset of the seed of the vertex edge samples' streams
 CAMERA_EDGE_SEED = wp.constant(104729)    # offset of the seed of the camera edge samples' streams

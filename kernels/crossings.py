@@ -20,7 +20,8 @@ from .walk import STUCK_CROSSINGS
 from .phase import phase_eval, phase_sample
 from .tangents import finite3, hit_adjoint
 from .medium_nee import medium_nee, no_span
-from .volpath import Options, primal_log, radiance, scattered_state
+from .path_state import scattered_state
+from .volpath import Options, primal_log, radiance
 
 
 @wp.func

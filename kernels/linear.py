@@ -18,7 +18,7 @@ from .camera import Camera, camera_ray
 from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC
 from .geometry import Geometry, face_normal, ray_triangle, shading_normal
 from .tangents import camera_ray_tangent, hit_tangent
-from .volpath import VERTEX_MEDIUM, VERTEX_SURFACE, Vertex
+from .path_state import VERTEX_MEDIUM, VERTEX_SURFACE, Vertex
 
 MODE_FORWARD = wp.constant(0)
 MODE_REVERSE = wp.constant(1)

@@ -47,7 +47,8 @@ from .walk import STUCK_CROSSINGS, WALK_REACHED, walk
 from .sampling import cdf_index, coordinate_system, to_local
 from .tangents import camera_ray_adjoint, camera_ray_tangent, finite3, hit_adjoint, hit_tangent, project
 from .vertex_edges import edge_vertex, scatter_value
-from .volpath import VERTEX_SURFACE, Options
+from .path_state import VERTEX_SURFACE
+from .volpath import Options
 
 SHADOW_CAMERA_SEED = wp.constant(15485863)   # offsets of the seeds of the shadow samples' streams
 SHADOW_VERTEX_SEED = wp.constant(32452843)
@@ -174,6 +175,7 @@ def sample_shadow_point(geo: Geometry, em: Emitters, sh: Shadows, u: float, u_t:
     through q, past q.
 
     Returns a ShadowPoint (face -1: none)."""
+    sp = ShadowPoint()
     k = shadow_row(sh, u)
     p = em.position[sh.light[k]]
     a = geo.vertices[sh.v0[k]]
@@ -182,21 +184,17 @@ def sample_shadow_point(geo: Geometry, em: Emitters, sh: Shadows, u: float, u_t:
     rq = wp.length(q - p)
     dq = (q - p) / rq
     face, th = first_surface(geo, p, dq, rq * (1.0 + 1.0e-5) + 1.0e-6 * geo.scene_scale)
-    x = p
-    b1 = float(0.0)
-    b2 = float(0.0)
+    sp.k = k
+    sp.face = face
+    sp.t = u_t
+    sp.x = p
     if face >= 0:
         ts, b1, b2 = ray_triangle(p, dq, geo.vertices[geo.indices[3 * face + 0]],
                                   geo.vertices[geo.indices[3 * face + 1]],
                                   geo.vertices[geo.indices[3 * face + 2]])
-        x = p + ts * dq
-    sp = ShadowPoint()
-    sp.k = k
-    sp.face = face
-    sp.t = u_t
-    sp.x = x
-    sp.b1 = b1
-    sp.b2 = b2
+        sp.x = p + ts * dq
+        sp.b1 = b1
+        sp.b2 = b2
     return sp
 
 

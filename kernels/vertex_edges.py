@@ -30,7 +30,8 @@ from .phase import phase_eval
 from .refraction import EdgeSet, behind_slab, slab_point
 from .sampling import coordinate_system, power_heuristic, to_local
 from .tangents import edge_point_adjoint, edge_point_flow, finite3, light_flow, light_flow_adjoint
-from .volpath import VERTEX_SURFACE, Options, radiance, scattered_state
+from .path_state import VERTEX_SURFACE, scattered_state
+from .volpath import Options, radiance
 
 
 @wp.struct

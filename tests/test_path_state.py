@@ -1,4 +1,4 @@
-"""The path state as a struct (kernels/volpath.py: `PathState`, `bounce(state) -> (state, vertex)`).
+"""The path state as a struct (kernels/path_state.py: `PathState`; kernels/volpath.py: `bounce(state) -> (state, vertex)`).
 
 A gradient of any depth is a chain of launches of `path_segment_kernel`, each reading the
 path states its predecessor wrote (`load_state`), carrying them through `bounce` as

@@ -32,7 +32,8 @@ from .kernels.emitters import Emitters
 from .kernels.geometry import Geometry
 from .kernels.media import Media
 from .kernels.walk import WALK_LOG_OFF, WALK_LOG_PRIMAL, WALK_LOG_READ, WALK_LOG_WRITE, WalkLog, WalkRecord
-from .kernels.volpath import WALKS_PER_PATH, PathStates, PixelCopies, path_forward_kernel, path_segment_kernel
+from .kernels.path_state import PathStates
+from .kernels.volpath import WALKS_PER_PATH, PixelCopies, path_forward_kernel, path_segment_kernel
 from .launch import default_threads, row_chunks, run_tasks
 from .mirrors import limits as mirror_limits
 from .piercings import piercing_pairs
