@@ -188,55 +188,17 @@ def no_span() -> FlightSpan:
     return span
 
 
-@wp.func
-def first_span(media: Media, medium: int, t_a: float, t_b: float, face_a: int) -> FlightSpan:
-    """The FlightSpan of the walk's first segment in a medium, [t_a, t_b] in `medium`
-    entered across face_a: none where that medium is heterogeneous."""
-    span = no_span()
-    if media.type[medium] == MEDIUM_HOMOGENEOUS:
-        span.t_a = t_a
-        span.t_b = t_b
-        span.face_a = face_a
-        span.medium = medium
-    return span
-
-
-@wp.func
-def segment_end(geo: Geometry, media: Media, face: int, t_hit: float, sampled: int, o_d: wp.vec3,
-                d_d: wp.vec3, medium: int, n_cross: int, c_face: crossing_faces, c_jump: crossing_jumps):
-    """The end of a walk's segment at (face, t_hit) (detached) where nothing in the medium
-    ended it: the walk escapes or reaches t_max (face = -1), stops at a non-null surface, or
-    crosses the index-matched interface into the next medium, recording the first
-    MAX_LIVE_CROSSINGS crossings (face, jump of σt).
-    Returns (outcome (-1: it goes on), the face it stopped at (-1: none), medium, n_cross,
-    c_face, c_jump)."""
+@wp.func(inline=True)
+def segment_end(geo: Geometry, face: int, sampled: int, d_d: wp.vec3, medium: int):
+    """The end of a walk's segment at `face` where nothing in the medium ended it: the walk
+    escapes or reaches t_max (face = -1), stops at a non-null surface, or goes on across an
+    index-matched interface. Returns (outcome, -1 where it goes on; the face it stopped at,
+    -1: none; the medium after the face)."""
     if face < 0:
-        return wp.where(sampled == 1, WALK_ESCAPED, WALK_REACHED), -1, medium, n_cross, c_face, c_jump
+        return wp.where(sampled == 1, WALK_ESCAPED, WALK_REACHED), -1, medium
     if geo.shape_null[geo.tri_shape[face]] == 0:
-        return WALK_SURFACE, face, medium, n_cross, c_face, c_jump
-    m_next = medium_after(geo, face, d_d, medium)
-    x_c = o_d + t_hit * d_d
-    if n_cross < MAX_LIVE_CROSSINGS:
-        c_face[n_cross] = face
-        c_jump[n_cross] = detach_v(medium_sigma(media, m_next, x_c) - medium_sigma(media, medium, x_c))
-    outcome = int(-1)
-    if n_cross + 1 > STUCK_CROSSINGS:
-        outcome = WALK_SURFACE                 # a degenerate ray stuck in coplanar faces
-    return outcome, -1, m_next, n_cross + 1, c_face, c_jump
-
-
-@wp.func
-def record_segment(seg_medium: segment_media, seg_length: segment_lengths, n_cross: int, medium: int,
-                   length: float):
-    """The walk's records of its segments with segment n_cross (its medium, and its weighted
-    length, -1: not homogeneous) added. Slots start at (-1, 0). The last slot holds the last
-    segment, so there any segment writes; elsewhere only homogeneous ones (a write in every
-    tracking walk cost its adjoint 10 %, measured on a density grid)."""
-    seg = wp.min(n_cross, WALK_SEGMENTS - 1)
-    if length >= 0.0 or seg == WALK_SEGMENTS - 1:
-        seg_medium[seg] = medium
-        seg_length[seg] = wp.max(length, 0.0)
-    return seg_medium, seg_length
+        return WALK_SURFACE, face, medium
+    return -1, -1, medium_after(geo, face, d_d, medium)
 
 
 @wp.func(inline=True)
@@ -245,8 +207,12 @@ def walk_loop(geo: Geometry, media: Media,
               rng: wp.uint32):
     """The dynamic loop of `walk` (t_max detached: walk differentiates the end; traps: the
     module docstring). Returns walk's outputs, the first MAX_LIVE_CROSSINGS crossings (face
-    or -1, jump of σt), their number, the segments (`record_segment`), whether a WalkRecord
-    can replay the walk (homogeneous segments only, at most MAX_LIVE_CROSSINGS crossings), and the FlightSpan."""
+    or -1, jump of σt), their number, the segments' media and weighted lengths, whether a
+    WalkRecord can replay the walk (homogeneous segments only, at most MAX_LIVE_CROSSINGS
+    crossings), and the FlightSpan. Its body stays in one piece: the tracking loop must be
+    written out (module docstring), and the segment records, the span or the crossing
+    records moved into functions made renders 2-9 % slower (aggregates copied and selected
+    at every segment, measured against 5fc38e2)."""
     o_d = detach_v(o)
     d_d = detach_v(d)
     logw = wp.vec3(0.0)
@@ -269,7 +235,11 @@ def walk_loop(geo: Geometry, media: Media,
         t_end = wp.where(face < 0 and sampled == 1, 1.0e30, t_hit)     # detached end of this segment
         if medium >= 0 and span_found == 0:
             span_found = 1
-            span = first_span(media, medium, t_cur, t_end, wp.where(n_cross > 0, skip, -1))
+            if media.type[medium] == MEDIUM_HOMOGENEOUS:
+                span.t_a = t_cur
+                span.t_b = t_end
+                span.face_a = wp.where(n_cross > 0, skip, -1)
+                span.medium = medium
         length = float(-1.0)    # the weighted length of a homogeneous segment; -1: not one
         if medium >= 0:
             if media.type[medium] == MEDIUM_HOMOGENEOUS:
@@ -309,11 +279,24 @@ def walk_loop(geo: Geometry, media: Media,
                             else:
                                 # null collision: weight (μ - σt(π)) / (μ (1 - P_real))
                                 logw = logw + log3((wp.vec3(mu) - sig) / (mu * (1.0 - p_real)))
-        seg_medium, seg_length = record_segment(seg_medium, seg_length, n_cross, medium, length)
+        # the segment's medium and weighted length: any segment in the last slot, elsewhere only
+        # homogeneous ones (a write in every tracking walk cost its adjoint 10 %, density grid)
+        seg = wp.min(n_cross, WALK_SEGMENTS - 1)
+        if length >= 0.0 or seg == WALK_SEGMENTS - 1:
+            seg_medium[seg] = medium
+            seg_length[seg] = wp.max(length, 0.0)
         if outcome < 0:
-            outcome, face_out, medium, n_cross, c_face, c_jump = segment_end(
-                geo, media, face, t_hit, sampled, o_d, d_d, medium, n_cross, c_face, c_jump)
+            outcome, face_out, m_next = segment_end(geo, face, sampled, d_d, medium)
             t_out = wp.where(face_out >= 0, t_hit, t_out)
+            if outcome < 0:
+                # cross the index-matched interface
+                if n_cross < MAX_LIVE_CROSSINGS:
+                    x_c = o_d + t_hit * d_d
+                    c_face[n_cross] = face
+                    c_jump[n_cross] = detach_v(medium_sigma(media, m_next, x_c) - medium_sigma(media, medium, x_c))
+                medium = m_next
+                n_cross = n_cross + 1
+                outcome = wp.where(n_cross > STUCK_CROSSINGS, WALK_SURFACE, outcome)   # stuck in coplanar faces
         t_cur = t_hit
         skip = face
     replayable = wp.where(n_cross > MAX_LIVE_CROSSINGS, 0, replayable)
