@@ -15,19 +15,21 @@ From a point y (docs/estimator.md §3, item 3) an edge is a candidate if it is a
 silhouette (exactly one face faces y) or a crease with at least one face facing y (also with
 both faces away from y, unless the shape is opaque and one-sided: then it is hidden).
 
-The edge choice at a path vertex y (kernels/boundary.py, term (B)): candidates are weighted
-by the angle their arc subtends on the unit sphere around y (`edge_weight`). A point is
-drawn from a mixture (`ArcMixture`): uniformly over all arcs, or, with probability α,
-uniformly over the parts of the arcs inside the cones of the area emitters' bounding
+The edge choice at a path vertex y (kernels/vertex_edges.py, term (B)): candidates are
+weighted by the angle their arc subtends on the unit sphere around y (`edge_weight`). A
+point is drawn from a mixture (`choose_arc`): uniformly over all arcs, or, with probability
+α, uniformly over the parts of the arcs inside the cones of the area emitters' bounding
 spheres seen from y (`Cones`, `cone_interval`), where visibility jumps carry the most
-radiance. Its density is exact in the arc-length measure (`sample_arc`), and `arc_point`
-turns (edge, φ) into the direction, the edge point and the plane normal N̂.
+radiance. Its density is exact in the arc-length measure, and `arc_point` turns (edge, φ)
+into the direction, the edge point and the plane normal N̂.
 
-The sums over all edges that this needs, and the draw, come from a walk of a tree over the
-edges (`walk_edges`, docs/edge_tree.md) that skips every subtree none of whose edges can
-have a nonzero weight from y (`node_counts`: nothing moves, below a one-sided surface, no
-possible silhouette by the normal cone). The tests are conservative, so sums and choices
-are those of a loop over all edges, at a cost that grows with the silhouette, not with E.
+The sums over all edges that this needs, and the draw, come from one walk of a tree over
+the edges (`walk_edges`, docs/edge_tree.md) that skips every subtree none of whose edges
+can have a nonzero weight from y (`node_counts`: nothing moves, below a one-sided surface,
+no possible silhouette by the normal cone). The tests are conservative, so the sums are
+those of a loop over all edges, at a cost that grows with the silhouette, not with E. The
+walk draws while it sums (weighted reservoir sampling, one uniform an edge): a second walk
+to the edge where the running sum passes u · total cost glass_1's edge choice a third more.
 """
 import warp as wp
 
@@ -133,17 +135,6 @@ class Cones:
     radius: wp.array(dtype=float)
 
 
-@wp.struct
-class ArcMixture:
-    """The density of an edge point seen from y, per unit arc length on the unit sphere:
-    p(φ on e) = (1 - α)/total + α · hits(e, φ)/total_light, a mixture of uniform over all
-    arcs (total: their summed length) and uniform over the arcs' parts inside the emitters'
-    cones (total_light: their summed length; hits: the cones that hold φ)."""
-    total: float
-    total_light: float
-    alpha: float
-
-
 @wp.func(inline=True)
 def edge_weight(geo: Geometry, edges: Edges, e: int, view: EdgeView) -> float:
     """Selection weight of edge e from view.y: the angle it subtends, 0 if it cannot
@@ -212,25 +203,34 @@ def cone_interval(da: wp.vec3, c: wp.vec3, theta: float, y: wp.vec3, center: wp.
 
 
 @wp.func
-def arc_in_cones(geo: Geometry, edges: Edges, e: int, y: wp.vec3, cones: Cones, acc: float,
-                 target: float, u: float, phi: float):
-    """Runs over the parts [lo, hi] of edge e's arc inside the emitters' cones, adding
-    their lengths to acc. Returns (acc, number of the parts that hold φ, φ_pick): φ_pick =
-    lo + u (hi - lo) in the part where acc first exceeds target, -1 if none does.
-    Totals: acc = 0, target = inf; a draw: the running acc over the edges before e."""
+def cone_draw(geo: Geometry, edges: Edges, e: int, y: wp.vec3, cones: Cones, acc: float, rng: wp.uint32):
+    """Adds the lengths of the parts [lo, hi] of edge e's arc inside the emitters' cones to
+    the running sum acc, and keeps a part's point φ = lo + u (hi - lo) with probability
+    (hi - lo) / acc (weighted reservoir sampling: over a whole walk, each part is kept with
+    probability its length over the final sum). Returns (acc, φ kept here or -1, rng)."""
     a, b = edge_endpoints(geo, edges, e)
     da, c, theta, n = arc_frame(a, b, y)
-    hits = int(0)
     pick = float(-1.0)
     for L in range(cones.center.shape[0]):
         lo, hi = cone_interval(da, c, theta, y, cones.center[L], cones.radius[L])
-        if hi > lo and pick < 0.0:
+        if hi > lo:
             acc = acc + (hi - lo)
-            if phi >= lo and phi <= hi:
-                hits = hits + 1
-            if acc > target:
-                pick = lo + u * (hi - lo)
-    return acc, hits, pick
+            if wp.randf(rng) * acc < hi - lo:
+                pick = lo + wp.randf(rng) * (hi - lo)
+    return acc, pick, rng
+
+
+@wp.func
+def cone_hits(geo: Geometry, edges: Edges, e: int, y: wp.vec3, cones: Cones, phi: float) -> int:
+    """The number of the emitters' cones that hold the point φ of edge e's arc."""
+    a, b = edge_endpoints(geo, edges, e)
+    da, c, theta, n = arc_frame(a, b, y)
+    hits = int(0)
+    for L in range(cones.center.shape[0]):
+        lo, hi = cone_interval(da, c, theta, y, cones.center[L], cones.radius[L])
+        if hi > lo and phi >= lo and phi <= hi:
+            hits = hits + 1
+    return hits
 
 
 @wp.func
@@ -321,43 +321,40 @@ def node_counts(edges: Edges, view: EdgeView, cones: Cones, light: int, n: int) 
 
 @wp.func(inline=True)
 def leaf_walk(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, lit: int, n: int,
-              acc: wp.vec2, part: int, target: float, u2: float, last: int):
+              acc: wp.vec2, e0: int, e1: int, phi1: float, rng: wp.uint32):
     """Adds the weights of leaf n's edges to acc = (Σ arc lengths, Σ their parts inside the
-    cones, the second only where lit = 1), in order, until acc[part] first exceeds target.
-    Returns (acc, the edge where it did or -1, φ_pick there for part 1, the last edge of
-    nonzero weight so far)."""
-    chosen = int(-1)
-    phi = float(0.0)
+    cones, the second only where lit = 1), and keeps an edge in e0 with probability its
+    arc length over the running acc[0], and an edge and point (e1, φ1) of a part inside
+    the cones with probability its length over the running acc[1] (cone_draw). Returns
+    (acc, e0, e1, φ1, rng)."""
     for i in range(edges.node_begin[n], edges.node_end[n]):
-        if chosen < 0:                 # (nested: Warp evaluates both sides of an `and`)
-            e = edges.order[i]
-            w = edge_weight(geo, edges, e, view)
-            if w > 0.0:
-                last = e
-                acc = acc + wp.vec2(w, 0.0)
-                if part == 0 and acc[0] > target:
-                    chosen = e
-                if lit == 1:
-                    tl, hits, pick = arc_in_cones(geo, edges, e, view.y, cones, acc[1], target, u2, -1.0)
-                    acc = wp.vec2(acc[0], tl)
-                    if part == 1 and pick >= 0.0:
-                        chosen = e
-                        phi = pick
-    return acc, chosen, phi, last
+        e = edges.order[i]
+        w = edge_weight(geo, edges, e, view)
+        if w > 0.0:
+            acc = acc + wp.vec2(w, 0.0)
+            if wp.randf(rng) * acc[0] < w:
+                e0 = e
+            if lit == 1:
+                tl, pick, rng = cone_draw(geo, edges, e, view.y, cones, acc[1], rng)
+                acc = wp.vec2(acc[0], tl)
+                if pick >= 0.0:
+                    e1 = e
+                    phi1 = pick
+    return acc, e0, e1, phi1, rng
 
 
 @wp.func
-def walk_edges(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, light: int, part: int,
-               target: float, u2: float):
+def walk_edges(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, light: int, rng: wp.uint32):
     """Runs leaf_walk over the leaves the tree does not prune from view.y (node_counts), in
     pre-order: the sums over all edges as the O(E) loop had them, but nodes that cannot
-    contribute are skipped whole. Returns (acc, the edge where acc[part] first exceeds
-    target (part 0: the last edge of nonzero weight if rounding kept it below; -1 if
-    none), φ_pick for part 1)."""
+    contribute are skipped whole, and the draws of both parts of the mixture in the same
+    pass. Returns (acc, e0: an edge drawn with probability w_e / acc[0], (e1, φ1): an edge
+    point drawn uniformly over the arcs' parts inside the cones (light = 1), rng); -1 for
+    an empty part."""
     acc = wp.vec2(0.0)
-    chosen = int(-1)
-    phi = float(0.0)
-    last = int(-1)
+    e0 = int(-1)
+    e1 = int(-1)
+    phi1 = float(0.0)
     n = int(0)
     while n >= 0:                      # dynamic, never differentiated
         k = node_counts(edges, view, cones, light, n)
@@ -367,45 +364,39 @@ def walk_edges(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, light:
             if child >= 0:
                 nxt = child
             else:
-                acc, chosen, phi, last = leaf_walk(geo, edges, view, cones, k[1], n, acc, part, target, u2, last)
-        n = wp.where(chosen >= 0, -1, nxt)
-    if part == 0 and chosen < 0:
-        chosen = last
-    return acc, chosen, phi
+                acc, e0, e1, phi1, rng = leaf_walk(geo, edges, view, cones, k[1], n, acc, e0, e1, phi1, rng)
+        n = nxt
+    return acc, e0, e1, phi1, rng
 
 
 @wp.func
-def arc_mixture(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, light_frac: float) -> ArcMixture:
-    """The mixture's totals over all edges seen from view.y; α = light_frac where some arc
-    meets a cone (light_frac > 0), else 0. total = 0: no edge counts."""
-    light = wp.where(light_frac > 0.0, 1, 0)
-    acc, e, phi = walk_edges(geo, edges, view, cones, light, 0, 1.0e30, 0.0)
-    mix = ArcMixture()
-    mix.total = acc[0]
-    mix.total_light = acc[1]
-    mix.alpha = wp.where(acc[1] > 0.0, light_frac, 0.0)
-    return mix
-
-
-@wp.func
-def sample_arc(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, mix: ArcMixture,
-               u: wp.vec3):
-    """An edge point seen from view.y drawn from the mixture `mix` with the uniforms u:
-    u[0] picks the component, u[1] the edge, u[2] φ along the arc. Returns (edge or -1, φ,
-    p(φ) in the arc-length measure)."""
-    part = wp.where(u[0] < mix.alpha, 1, 0)
-    acc, e, phi = walk_edges(geo, edges, view, cones, part, part,
-                             u[1] * wp.where(part == 1, mix.total_light, mix.total), u[2])
-    if e < 0:
-        return e, phi, 0.0
-    if part == 0:
-        a, b = edge_endpoints(geo, edges, e)
-        phi = u[2] * subtended_angle(a, b, view.y)
-    pdf = (1.0 - mix.alpha) / mix.total
-    if mix.alpha > 0.0:
-        tl, hits, pick = arc_in_cones(geo, edges, e, view.y, cones, 0.0, 1.0e30, 0.0, phi)
-        pdf = pdf + mix.alpha * float(hits) / mix.total_light
-    return e, phi, pdf
+def choose_arc(geo: Geometry, edges: Edges, view: EdgeView, cones: Cones, light_frac: float,
+               rng: wp.uint32):
+    """An edge point seen from view.y, from one walk of the tree. Its density per unit arc
+    length on the unit sphere is the mixture
+        p(φ on e) = (1 - α)/total + α · hits(e, φ)/total_light
+    of uniform over all arcs (total: their summed length) and uniform over the arcs' parts
+    inside the emitters' cones (total_light: their summed length; hits: the cones that
+    hold φ), α = light_frac where some arc meets a cone, else 0. Returns (edge, -1 where
+    no edge counts, φ, p(φ), rng)."""
+    acc, e0, e1, phi1, rng = walk_edges(geo, edges, view, cones, wp.where(light_frac > 0.0, 1, 0), rng)
+    if e0 < 0:
+        return -1, 0.0, 0.0, rng
+    alpha = wp.where(acc[1] > 0.0, light_frac, 0.0)
+    u_part = wp.randf(rng)
+    u_phi = wp.randf(rng)
+    e = e0
+    phi = float(0.0)
+    if u_part < alpha:
+        e = e1
+        phi = phi1
+    else:
+        a, b = edge_endpoints(geo, edges, e0)
+        phi = u_phi * subtended_angle(a, b, view.y)
+    pdf = (1.0 - alpha) / acc[0]
+    if alpha > 0.0:
+        pdf = pdf + alpha * float(cone_hits(geo, edges, e, view.y, cones, phi)) / acc[1]
+    return e, phi, pdf, rng
 
 
 @wp.func

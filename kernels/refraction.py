@@ -21,7 +21,7 @@ where the edge is a candidate from the shifted line's origin y + s(ω).
 """
 import warp as wp
 
-from .edges import Cones, EdgeView, Edges, arc_mixture, arc_point, edge_candidate, edge_endpoints, sample_arc
+from .edges import Cones, EdgeView, Edges, arc_point, choose_arc, edge_candidate, edge_endpoints
 from .geometry import Geometry, find_face
 
 SLAB_ITERATIONS = wp.constant(32)          # fixed-point steps of slab_solve (a thin slab needs 3-6)
@@ -175,12 +175,8 @@ def slab_point(geo: Geometry, es: EdgeSet, view: EdgeView, rng: wp.uint32):
     view.any_edge = 1
     sv = SlabView()
     sv.ok = 0
-    mix = arc_mixture(geo, edges, view, es.cones, 0.0)
     j = wp.min(int(wp.randf(rng) * float(sl.count)), sl.count - 1)
-    u = wp.vec3(wp.randf(rng), wp.randf(rng), wp.randf(rng))
-    if mix.total <= 0.0:
-        return -1, 0.0, sv, 0.0, rng
-    e, phi, pdf_arc = sample_arc(geo, edges, view, es.cones, mix, u)
+    e, phi, pdf_arc, rng = choose_arc(geo, edges, view, es.cones, 0.0, rng)
     if e < 0:
         return -1, 0.0, sv, 0.0, rng
     a, b = edge_endpoints(geo, edges, e)

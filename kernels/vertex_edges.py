@@ -20,7 +20,7 @@ import warp as wp
 
 from .bsdf import BSDFs, bsdf_eval, bsdf_pdf
 from .constants import BSDF_CONDUCTOR, BSDF_DIELECTRIC, BSDF_DIFFUSE, BSDF_NULL, BSDF_PHONG, BSDF_ROUGHCONDUCTOR
-from .edges import ArcMixture, EdgeView, arc_mixture, arc_point, edge_endpoints, edge_view, sample_arc
+from .edges import EdgeView, arc_point, choose_arc, edge_endpoints, edge_view
 from .emitters import Emitters, area_emitter_pdf, environment_pdf
 from .geometry import Geometry, face_normal, medium_after, ray_triangle, shading_normal
 from .linear import MODE_FORWARD, BoundaryOptions, Linear, MovingVertex
@@ -230,18 +230,15 @@ def jump_adjoint(geo: Geometry, g_vertices: wp.array(dtype=wp.vec3), jump: EdgeJ
 
 @wp.func
 def edge_sample(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: Options,
-                bopt: BoundaryOptions, es: EdgeSet, lin: Linear, ev: EdgeVertex, mix: ArcMixture, rng: wp.uint32):
-    """One edge sample of term (B) at ev.y: a point ω on an edge's arc from the mixture
-    `mix` (density p(ω) per arc length), then
+                bopt: BoundaryOptions, es: EdgeSet, lin: Linear, ev: EdgeVertex, rng: wp.uint32):
+    """One edge sample of term (B) at ev.y: a point ω on an edge's arc from the mixture of
+    `choose_arc` (density p(ω) per arc length), then
         W ℓ = β f / p(ω) · [L(ω - εN̂) - L(ω + εN̂)] · N̂·(ṗ - ẏ)/r
     with NEE's shares of the two side paths taken relative to their light points' flow.
     Returns (forward: W ℓ (RGB), reverse: the adjoint of y, rng)."""
     zero = wp.vec3(0.0)
-    u_s = wp.randf(rng)
-    u_e = wp.randf(rng)
-    u_p = wp.randf(rng)
     edges = es.edges
-    e, phi, pdf_arc = sample_arc(geo, edges, ev.view, es.cones, mix, wp.vec3(u_s, u_e, u_p))
+    e, phi, pdf_arc, rng = choose_arc(geo, edges, ev.view, es.cones, bopt.light_frac, rng)
     if e < 0:
         return zero, zero, rng
     a, b = edge_endpoints(geo, edges, e)
@@ -338,12 +335,10 @@ def vertex_edges(geo: Geometry, bsdfs: BSDFs, media: Media, em: Emitters, opt: O
     """
     contrib = wp.vec3(0.0)
     g_y = wp.vec3(0.0)
-    mix = arc_mixture(geo, es.edges, ev.view, es.cones, bopt.light_frac)
-    if mix.total > 0.0:
-        for m in range(bopt.edge_samples):
-            c, g, rng = edge_sample(geo, bsdfs, media, em, opt, bopt, es, lin, ev, mix, rng)
-            contrib = contrib + c
-            g_y = g_y + g
+    for m in range(bopt.edge_samples):
+        c, g, rng = edge_sample(geo, bsdfs, media, em, opt, bopt, es, lin, ev, rng)
+        contrib = contrib + c
+        g_y = g_y + g
     if es.slabs.count > 0:
         for m in range(bopt.edge_samples):
             c, g, rng = slab_sample(geo, bsdfs, media, em, opt, bopt, es, lin, ev, rng)

@@ -53,8 +53,8 @@ def totals_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, ys: wp.array(
     if f >= 0:
         view.face = f
         view.hemi_n = face_normal(geo, f)
-    mix = KE.arc_mixture(geo, edges, view, cones, 0.8)
-    out[i] = wp.vec2(mix.total, mix.total_light)
+    acc, e0, e1, phi1, rng = KE.walk_edges(geo, edges, view, cones, 1, wp.rand_init(5, i))
+    out[i] = acc
 
 
 @wp.kernel(enable_backward=False)
@@ -68,18 +68,16 @@ def weights_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, y: wp.vec3, 
     w = KE.edge_weight(geo, edges, e, view)
     tl = float(0.0)
     if w > 0.0:
-        tl, hits, pick = KE.arc_in_cones(geo, edges, e, y, cones, 0.0, 1.0e30, 0.0, -1.0)
+        tl, pick, rng = KE.cone_draw(geo, edges, e, y, cones, 0.0, wp.rand_init(5, e))
     out[e] = wp.vec2(w, tl)
 
 
 @wp.kernel(enable_backward=False)
-def draw_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, y: wp.vec3, seed: int,
+def draw_kernel(geo: Geometry, edges: KE.Edges, cones: KE.Cones, y: wp.vec3, seed: int, light_frac: float,
                 chosen: wp.array(dtype=int), pdf: wp.array(dtype=float)):
     i = wp.tid()
     view = make_view(y)
-    mix = KE.arc_mixture(geo, edges, view, cones, 0.0)
-    rng = wp.rand_init(seed, i)
-    e, phi, p = KE.sample_arc(geo, edges, view, cones, mix, wp.vec3(wp.randf(rng), wp.randf(rng), wp.randf(rng)))
+    e, phi, p, rng = KE.choose_arc(geo, edges, view, cones, light_frac, wp.rand_init(seed, i))
     chosen[i] = e
     pdf[i] = p
 
@@ -142,7 +140,7 @@ def test_draws_follow_edge_weights(sphere_terms):
     w = brute_weights(ds, terms, cones, y)[:, 0]
     n = 100_000
     chosen, pdf = wp.zeros(n, dtype=int), wp.zeros(n, dtype=float)
-    wp.launch(draw_kernel, dim=n, inputs=[ds.geometry, terms.edges, cones, wp.vec3(*y), 11, chosen, pdf])
+    wp.launch(draw_kernel, dim=n, inputs=[ds.geometry, terms.edges, cones, wp.vec3(*y), 11, 0.0, chosen, pdf])
     chosen, pdf = chosen.numpy(), pdf.numpy().astype(np.float64)
     assert (chosen >= 0).all() and (w[chosen] > 0).all()
     # density per arc length 1/Σw: the probability of e is pdf · Θ_e = w_e / Σw
@@ -154,6 +152,30 @@ def test_draws_follow_edge_weights(sphere_terms):
     chi2, dof, p_value = chi2_p_value(np.bincount(chosen, minlength=len(w))[w > 0], n * w[w > 0] / w.sum())
     print(f"{(w > 0).sum()} edges of nonzero weight, χ² {chi2:.1f} over {dof} dof, p {p_value:.3f}")
     assert p_value > 1e-3
+
+
+def test_draws_follow_the_light_mixture(sphere_terms):
+    """With α = 0.8 of the draws inside the emitter's cone: the edges are drawn with
+    probability (1 - α) w_e / Σ w + α l_e / Σ l (l_e: the length of e's arc inside the
+    cone), the walk's two reservoirs together; χ² of 400k draws against the brute-force
+    weights."""
+    ds, terms, cones = sphere_terms
+    y = (0.6, 0.2, 0.0)
+    wl = brute_weights(ds, terms, cones, y)
+    w, l = wl[:, 0], wl[:, 1]
+    assert (l > 0).sum() > 10 and (l > 0).sum() < (w > 0).sum()    # the cone holds some arcs, not all
+    n = 400_000
+    chosen, pdf = wp.zeros(n, dtype=int), wp.zeros(n, dtype=float)
+    wp.launch(draw_kernel, dim=n, inputs=[ds.geometry, terms.edges, cones, wp.vec3(*y), 13, 0.8, chosen, pdf])
+    chosen, pdf = chosen.numpy(), pdf.numpy().astype(np.float64)
+    assert (chosen >= 0).all() and (w[chosen] > 0).all() and (pdf > 0).all()
+    p_edge = 0.2 * w / w.sum() + 0.8 * l / l.sum()
+    chi2, dof, p_value = chi2_p_value(np.bincount(chosen, minlength=len(w))[w > 0], n * p_edge[w > 0])
+    print(f"{(w > 0).sum()} edges, {(l > 0).sum()} in the cone, χ² {chi2:.1f} over {dof} dof, p {p_value:.3f}")
+    assert p_value > 1e-3
+    # off the cone the density is the uniform part's alone
+    off = l[chosen] == 0
+    np.testing.assert_allclose(pdf[off], 0.2 / w.sum(), rtol=2e-5)
 
 
 def derivative_sums(scene, seeds, spp):
