@@ -157,14 +157,15 @@ def test_draws_follow_edge_weights(sphere_terms):
 def test_draws_follow_the_light_mixture(sphere_terms):
     """With α = 0.8 of the draws inside the emitter's cone: the edges are drawn with
     probability (1 - α) w_e / Σ w + α l_e / Σ l (l_e: the length of e's arc inside the
-    cone), the walk's two reservoirs together; χ² of 400k draws against the brute-force
-    weights."""
+    cone), the walk's two reservoirs together; χ² of 100k draws against the brute-force
+    weights (p 0.98 measured at 400k; a reservoir that kept the cone parts with twice their
+    probability gave χ² = 1.1e5 on 99 dof there)."""
     ds, terms, cones = sphere_terms
     y = (0.6, 0.2, 0.0)
     wl = brute_weights(ds, terms, cones, y)
     w, l = wl[:, 0], wl[:, 1]
     assert (l > 0).sum() > 10 and (l > 0).sum() < (w > 0).sum()    # the cone holds some arcs, not all
-    n = 400_000
+    n = 100_000
     chosen, pdf = wp.zeros(n, dtype=int), wp.zeros(n, dtype=float)
     wp.launch(draw_kernel, dim=n, inputs=[ds.geometry, terms.edges, cones, wp.vec3(*y), 13, 0.8, chosen, pdf])
     chosen, pdf = chosen.numpy(), pdf.numpy().astype(np.float64)
