@@ -4,11 +4,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_profile_prints_every_part():
-    """benchmarks/profile.py on S1 at 1 spp: one table row per part of the cost."""
+    """benchmarks/profile.py on S1 at 1 spp: one table row per part of the cost. Slow: its
+    part kernels are modules of their own, and their cold compile took 196 s of a 19-minute
+    run of the tests on 2 cores."""
     out = subprocess.run([sys.executable, str(REPO / "benchmarks" / "profile.py"),
                           str(REPO / "tests" / "data" / "refs" / "S1.xml"), "--spp", "1", "--repeat", "1"],
                          capture_output=True, text=True, timeout=600, cwd=REPO)
