@@ -9,6 +9,28 @@ from .autodiff import detach_f
 
 
 @wp.func
+def unit_cube_span(world_to_grid: wp.mat44, o: wp.vec3, d: wp.vec3):
+    """(t0, t1): the stretch of the ray o + t d inside a grid's unit cube [0, 1]³, where
+    grid_lookup can read nonzero values (t0 > t1: the ray misses it), widened by 1e-5 of
+    its length on each side for rounding. The ray is not differentiated."""
+    p4 = world_to_grid * wp.vec4(o[0], o[1], o[2], 1.0)
+    q4 = world_to_grid * wp.vec4(d[0], d[1], d[2], 0.0)
+    t0 = float(-1.0e30)
+    t1 = float(1.0e30)
+    for i in range(3):
+        if wp.abs(q4[i]) < 1.0e-30:
+            if p4[i] < 0.0 or p4[i] > 1.0:
+                t0 = float(1.0e30)                 # parallel to the slab and outside it
+        else:
+            a = -p4[i] / q4[i]
+            b = (1.0 - p4[i]) / q4[i]
+            t0 = wp.max(t0, wp.min(a, b))
+            t1 = wp.min(t1, wp.max(a, b))
+    pad = 1.0e-5 * (wp.abs(t0) + wp.abs(t1))
+    return detach_f(t0 - pad), detach_f(t1 + pad)
+
+
+@wp.func
 def grid_voxel(data: wp.array(dtype=float), offset: int, res: wp.vec3i, channels: int, c: int,
                i: int, j: int, k: int) -> float:
     i = wp.clamp(i, 0, res[0] - 1)

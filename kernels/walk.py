@@ -38,7 +38,7 @@ import warp as wp
 from .autodiff import detach_f, detach_v
 from .constants import MEDIUM_HOMOGENEOUS
 from .geometry import Geometry, face_distance, find_face, medium_after
-from .media import Media, exp3, log3, mean3, medium_sigma, sigma_t_at
+from .media import Media, density_span, exp3, log3, mean3, medium_sigma, sigma_t_at
 
 # Crossings of index-matched interfaces a walk records in its loop; any later ones are
 # found again after it (nth_crossing), which costs O(k) BVH queries for the k-th.
@@ -249,14 +249,19 @@ def walk_loop(geo: Geometry, media: Media,
                 t_out = wp.where(collided == 1, t_col, t_out)
                 logw = logw + detach_v(w)          # its derivative: after the loop (logged_walk)
             else:
-                # delta (sampled) / ratio (transmittance) tracking, majorant μ: written out, reads m_seg
+                # delta (sampled) / ratio (transmittance) tracking, majorant μ: written out, reads m_seg.
+                # Only inside the grid's box [g0, g1]: σt = 0 outside, where a null collision
+                # weighs exactly 1. A ray that leaves the medium without meeting a face
+                # (t_end = 1e30) would otherwise track ~1e30·μ steps: a hang, not an escape.
                 replayable = 0
                 mu = wp.max(media.majorant[m_seg], 1.0e-30)
-                t = t_cur
+                g0, g1 = density_span(media, m_seg, o_d, d_d)
+                t = wp.max(t_cur, g0)
+                t_stop = wp.min(t_end, g1)
                 tracking = int(1)
                 while tracking == 1:
                     t = t - wp.log(1.0 - wp.randf(rng)) / mu
-                    if t >= t_end:
+                    if t >= t_stop:
                         tracking = 0
                     else:
                         sig = sigma_t_at(media, m_seg, o + t * d)

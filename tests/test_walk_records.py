@@ -10,6 +10,8 @@ that each segment has its own σt), with the records switched off by a zero budg
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import warp as wp
@@ -144,3 +146,39 @@ def test_heterogeneous_medium_nested_in_a_homogeneous_one(name, h):
     -413 against FD's -92, and ∂/∂scale of the smoke -27.6 against -7.7; now -93.7 and -8.9."""
     from test_parameters_fd import fd_check
     fd_check(smoke_in_fog(), name, h, spp=64, seeds=16)
+
+
+def test_a_ray_leaving_a_heterogeneous_medium_without_a_face_escapes(tmp_path):
+    """The camera sits in grid_scene's smoke with no shape around it, so its rays leave the
+    medium without meeting a face. Delta tracking toward t = 1e30 hung there (seen as a
+    hang of DTRT's shadow_2 at 8192 edge-sampling paths a pixel, whose term (C) evaluates
+    points just off a rotated cube); it now tracks only inside the grid's box, outside
+    which σt is zero. The image must come back (a subprocess with a time limit) and equal,
+    within noise, that of the same smoke with its null box grown to hold the camera: the
+    mean of the pixel differences of two independent 64-spp renders within 4 standard
+    errors."""
+    import subprocess
+    import sys
+    code = f"""
+import sys, numpy as np
+sys.path.insert(0, {str(Path(__file__).resolve().parent)!r})
+import warp_rte as wr
+from test_parameters_fd import grid_scene
+spec = grid_scene()
+spec["box"]["to_world"] = {{"scale": 10.0}}
+images = []
+for seed, keep_box in ((1, False), (2, True)):
+    scene = wr.load_dict(spec)
+    scene.sensors[0].medium = scene.media[0]
+    if not keep_box:
+        scene.shapes = [s for s in scene.shapes if s.id != "box"]
+    images.append(wr.render(scene, spp=64, seed=seed))
+np.save(sys.argv[1], np.stack(images))
+"""
+    out = tmp_path / "ab.npy"
+    r = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    a, b = np.load(out)
+    assert np.isfinite(a).all() and (a >= 0).all() and a.mean() > 0.01
+    d = (a - b).reshape(-1)
+    assert abs(d.mean()) < 4 * d.std() / np.sqrt(d.size), (a.mean(), b.mean())
