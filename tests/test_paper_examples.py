@@ -37,7 +37,7 @@ def _env_without_dtrt():
     return env
 
 
-@pytest.mark.parametrize("script", SCRIPTS + ["make_grids", "paper_work"])
+@pytest.mark.parametrize("script", SCRIPTS + ["make_grids", "paper_work", "dtrt_edge_samples"])
 def test_help_works_without_a_checkout(script):
     r = subprocess.run([sys.executable, str(PAPER / f"{script}.py"), "--help"], capture_output=True,
                        text=True, env=_env_without_dtrt(), timeout=120)
@@ -224,3 +224,56 @@ def test_glass_1_runs_and_draws_the_authors_trajectory(tmp_path):
 
 SHADOW_1_FLAGS = ["--res", "32", "--spp", "16", "--sppe", "16", "--sppse", "16", "--iters", "80"]
 SHADOW_1_TOL = 0.2
+
+
+# --------------------------------------------------------------------------- DTRT's edge samples
+def _simulate_dtrt_edge_samples(scene, moving, p, normal, opaque, n, rng):
+    """DTRT's secondary-edge draw written out (bruteforce.cpp, Shape::sampleEdge, the
+    validity and BSDF tests of volpathAD.cpp), n times at point p: the fraction kept."""
+    import dtrt_edge_samples as ds
+    shapes = [(s, sh) for s, sh in enumerate(scene.shapes)
+              if not ((sh.bsdf is None or sh.bsdf.type == "null") and sh.emitter is None)]
+    tables = [ds.dtrt_edges(np.asarray(sh.vertex_positions, float), np.asarray(sh.faces)) for _, sh in shapes]
+    lengths = np.array([t[4].sum() for t in tables])
+    pick = rng.choice(len(shapes), n, p=lengths / lengths.sum())
+    kept = 0
+    for j, ((s, sh), (a, b, n0, n1, ln)) in enumerate(zip(shapes, tables)):
+        m = int((pick == j).sum())
+        if m == 0 or sh.bsdf.type == "null" or s not in moving:
+            continue
+        e = rng.choice(len(ln), m, p=ln / ln.sum())
+        x = a[e] + rng.random((m, 1)) * (b[e] - a[e])         # uniform along the edge
+        f0 = ((p - a[e]) * n0[e]).sum(1) > 0
+        f1 = ((p - a[e]) * np.nan_to_num(n1[e])).sum(1) > 0
+        ok = np.isnan(n1[e, 0]) | (f0 != f1) | (sh.vertex_normals is None)
+        if opaque:
+            ok &= (x - p) @ normal > 0
+        kept += int(ok.sum())
+    return kept / n
+
+
+@pytest.mark.parametrize("moving, opaque_box", [({2}, False), ({3}, False), ({2, 3}, False), ({3}, True)])
+def test_dtrt_edge_sample_fraction_matches_a_simulation_of_its_draw(moving, opaque_box):
+    """dtrt_edge_samples.acceptance sums over edges what DTRT's edge draw keeps; here that
+    draw is simulated (200k draws a point) on this project's 0.5-dialect Cornell box, whose
+    gem (shape 2) is smooth and whose fog cube (shape 3) is null: at surface points (the
+    camera's first hits, the BSDF test included) and medium points the two agree within 4
+    standard errors, and a null shape is never kept. opaque_box: the cube gets the floor's
+    BSDF, a flat closed mesh, every edge of which DTRT keeps from anywhere."""
+    import dtrt_edge_samples as ds
+    scene = wr.load_file(str(CBOX))
+    if opaque_box:
+        scene.shapes[3].bsdf = scene.shapes[0].bsdf
+    p, who, nrm, d = ds.first_hits(scene, 4)
+    nrm = np.where(((nrm * d).sum(1) > 0)[:, None], -nrm, nrm)
+    rng = np.random.default_rng(3)
+    pts = [(p[k], nrm[k], True) for k in rng.choice(len(p), 3, replace=False)]
+    V = np.asarray(scene.shapes[2].vertex_positions)
+    pts += [(V.mean(0) + (V.max(0) - V.min(0)) * rng.uniform(-1, 1, 3), None, False) for _ in range(3)]
+    for q, n, opaque in pts:
+        exact = ds.acceptance(scene, moving, q[None], None if n is None else n[None], np.array([opaque]))[0]
+        sim = _simulate_dtrt_edge_samples(scene, moving, q, n, opaque, 200_000, rng)
+        se = math.sqrt(max(exact * (1 - exact), 1e-12) / 200_000)
+        assert abs(sim - exact) < 4 * se + 1e-12, (moving, q, exact, sim)
+        if moving == {3} and not opaque_box:
+            assert exact == 0.0

@@ -10,6 +10,13 @@ does (--res / 256)^2 of it; the table gives what was measured and that scaled to
 
     python examples/paper/paper_work.py --dtrt ~/dtrt --res 16 --iters 3
 
+With --kept, sppse is instead the number of DTRT's edge samples that survive its tests
+before it traces anything: ceil(spp x sppse x P), P measured on the scene by
+dtrt_edge_samples.py (DTRT draws edges without looking at the vertex and drops about
+98.5 % of glass_1's, all of shadow_1's and shadow_2's), but at least spp, because DTRT's
+interior paths also carry the moving ends of line integrals (term (C)), which warp-rte
+computes on its edge-sampling paths.
+
 Each example's first iteration (Warp compiles its kernels there) is left out of the mean.
 CPU seconds are the process's (both cores: core-seconds).
 """
@@ -17,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import os
 import sys
 from pathlib import Path
@@ -24,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from dtrt_edge_samples import kept_fraction  # noqa: E402
 from dtrt_problem import Example, command_line, find_dtrt  # noqa: E402
 
 NAMES = ["glass_1", "multilayer", "shadow_1", "camera_pose", "shadow_2"]
@@ -39,13 +48,21 @@ def main(argv=None) -> None:
     p.add_argument("--res", type=int, default=16, help="film width measured (default 16; 256 is the paper's)")
     p.add_argument("--iters", type=int, default=3)
     p.add_argument("--only", nargs="*", default=NAMES)
+    p.add_argument("--kept", action="store_true",
+                   help="sppse = DTRT's edge samples that pass its tests, at least spp (see above)")
     p.add_argument("--out", type=Path, default=Path("out") / "paper" / "paper_work")
     a = p.parse_args(argv)
     d = find_dtrt(a.dtrt)
     rows = []
     for name in a.only:
         s = importlib.import_module(name).SETTINGS
-        f = command_line(s, importlib.import_module(name).__doc__, ["--paper", "--res", str(a.res)])
+        flags = ["--paper", "--res", str(a.res)]
+        kept = ""
+        if a.kept:
+            P = kept_fraction(s, d)
+            flags += ["--sppse", str(max(s.spp, math.ceil(s.spp * s.sppse * P)))]
+            kept = f", P = {P:.4f}: {s.spp * s.sppse * P:.0f} kept"
+        f = command_line(s, importlib.import_module(name).__doc__, flags)
         load0 = os.getloadavg()[0]
         ex = Example(s, d, f.res, f.spp, f.sppe, f.sppse, a.out / name, target_spp=f.target_spp)
         print(f"{name}: target and start rendered, load {os.getloadavg()[0]:.2f}", file=sys.stderr, flush=True)
@@ -61,7 +78,7 @@ def main(argv=None) -> None:
         paper_name, paper_min = PAPER[name]
         rows.append(f"| {name} | {ex.pixels} | {f.spp} / {f.sppe} / {f.sppse} | {ex.scene.integrator.max_depth} "
                     f"| {wall:.2f} | {cpu:.1f} | {cpu * scale / 60:.1f} | 65536, {s.spp} / {s.sppe} film / "
-                    f"{s.sppse} a vertex, {s.max_bounces} bounces | {paper_name} | {paper_min} "
+                    f"{s.sppse} a vertex{kept}, {s.max_bounces} bounces | {paper_name} | {paper_min} "
                     f"| {load0:.2f}–{load1:.2f} |")
         print(rows[-1], flush=True)
     print("\n| example | pixels measured | spp / sppe / sppse per pixel | max_depth | wall s / it. | core-s / it. "
