@@ -249,10 +249,8 @@ def walk_loop(geo: Geometry, media: Media,
                 t_out = wp.where(collided == 1, t_col, t_out)
                 logw = logw + detach_v(w)          # its derivative: after the loop (logged_walk)
             else:
-                # delta (sampled) / ratio (transmittance) tracking, majorant μ: written out, reads m_seg.
-                # Only inside the grid's box [g0, g1]: σt = 0 outside, where a null collision
-                # weighs exactly 1. A ray that leaves the medium without meeting a face
-                # (t_end = 1e30) would otherwise track ~1e30·μ steps: a hang, not an escape.
+                # delta (sampled) / ratio (transmittance) tracking, majorant μ: written out, reads m_seg;
+                # only in the grid's box, where σt can be nonzero (docs/estimator.md §3.5)
                 replayable = 0
                 mu = wp.max(media.majorant[m_seg], 1.0e-30)
                 g0, g1 = density_span(media, m_seg, o_d, d_d)
