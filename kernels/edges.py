@@ -34,7 +34,7 @@ to the edge where the running sum passes u · total cost glass_1's edge choice a
 import warp as wp
 
 from .constants import PI
-from .geometry import Geometry, face_normal
+from .geometry import Geometry, face_cross
 
 
 @wp.struct
@@ -72,11 +72,11 @@ def edge_endpoints(geo: Geometry, edges: Edges, e: int):
 def edge_candidate(geo: Geometry, edges: Edges, e: int, y: wp.vec3) -> int:
     """1 if radiance seen from y can jump across edge e (boundary, silhouette or crease)."""
     a = geo.vertices[edges.v0[e]]
-    s0 = wp.dot(face_normal(geo, edges.f0[e]), y - a)
+    s0 = wp.dot(face_cross(geo, edges.f0[e]), y - a)
     f1 = edges.f1[e]
     if f1 < 0:
         return 1
-    s1 = wp.dot(face_normal(geo, f1), y - a)
+    s1 = wp.dot(face_cross(geo, f1), y - a)
     if (s0 > 0.0 and s1 <= 0.0) or (s0 <= 0.0 and s1 > 0.0):
         return 1                                   # silhouette
     if edges.crease[e] == 1:

@@ -57,21 +57,23 @@ def face_distance(geo: Geometry, face: int, o: wp.vec3, d: wp.vec3) -> float:
     return t
 
 
+@wp.func(inline=True)
+def face_cross(geo: Geometry, face: int) -> wp.vec3:
+    """(b - a) × (c - a): the geometric normal times twice the area, front by the winding
+    (counter-clockwise). Its sign tests need no normalisation (edge_candidate)."""
+    a = geo.vertices[geo.indices[3 * face + 0]]
+    return wp.cross(geo.vertices[geo.indices[3 * face + 1]] - a, geo.vertices[geo.indices[3 * face + 2]] - a)
+
+
 @wp.func
 def face_normal(geo: Geometry, face: int) -> wp.vec3:
     """Geometric normal, from the winding (counter-clockwise is the front)."""
-    a = geo.vertices[geo.indices[3 * face + 0]]
-    b = geo.vertices[geo.indices[3 * face + 1]]
-    c = geo.vertices[geo.indices[3 * face + 2]]
-    return wp.normalize(wp.cross(b - a, c - a))
+    return wp.normalize(face_cross(geo, face))
 
 
 @wp.func
 def face_area(geo: Geometry, face: int) -> float:
-    a = geo.vertices[geo.indices[3 * face + 0]]
-    b = geo.vertices[geo.indices[3 * face + 1]]
-    c = geo.vertices[geo.indices[3 * face + 2]]
-    return 0.5 * wp.length(wp.cross(b - a, c - a))
+    return 0.5 * wp.length(face_cross(geo, face))
 
 
 @wp.func
