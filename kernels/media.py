@@ -9,7 +9,7 @@ or a grid of its own (`albedo_at`), read by the same trilinear `grid_lookup` as 
 import warp as wp
 
 from .constants import MEDIUM_HOMOGENEOUS
-from .grids import grid_lookup, unit_cube_span
+from .grids import grid_lookup
 
 
 @wp.struct
@@ -39,13 +39,6 @@ def grid_density(media: Media, m: int, x: wp.vec3) -> float:
     """The density grid of medium m at world point x (`grid_lookup`, one channel)."""
     return grid_lookup(media.density, media.grid_offset[m], media.grid_res[m], 1, 0,
                        media.world_to_grid[m], x)
-
-
-@wp.func
-def density_span(media: Media, m: int, o: wp.vec3, d: wp.vec3):
-    """(t0, t1): where the ray o + t d can meet a nonzero density of the heterogeneous
-    medium m (its grid's box, unit_cube_span); σt is zero outside it."""
-    return unit_cube_span(media.world_to_grid[m], o, d)
 
 
 @wp.func

@@ -38,7 +38,8 @@ import warp as wp
 from .autodiff import detach_f, detach_v
 from .constants import MEDIUM_HOMOGENEOUS
 from .geometry import Geometry, face_distance, find_face, medium_after
-from .media import Media, density_span, exp3, log3, mean3, medium_sigma, sigma_t_at
+from .grids import unit_cube_span
+from .media import Media, exp3, log3, mean3, medium_sigma, sigma_t_at
 
 # Crossings of index-matched interfaces a walk records in its loop; any later ones are
 # found again after it (nth_crossing), which costs O(k) BVH queries for the k-th.
@@ -253,7 +254,7 @@ def walk_loop(geo: Geometry, media: Media,
                 # only in the grid's box, where σt can be nonzero (docs/estimator.md §3.5)
                 replayable = 0
                 mu = wp.max(media.majorant[m_seg], 1.0e-30)
-                g0, g1 = density_span(media, m_seg, o_d, d_d)
+                g0, g1 = unit_cube_span(media.world_to_grid[m_seg], o_d, d_d)
                 t = wp.max(t_cur, g0)
                 t_stop = wp.min(t_end, g1)
                 tracking = int(1)

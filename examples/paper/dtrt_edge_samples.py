@@ -37,6 +37,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from warp_rte.edge_table import weld
+from warp_rte.placement import camera_frame
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dtrt_problem import CameraRotate, CameraTranslate, ShapeRotate, ShapeTranslate, find_dtrt  # noqa: E402
@@ -61,9 +63,8 @@ def dtrt_edges(P: np.ndarray, F: np.ndarray):
     every edge of two faces that are not coplanar (normals' dot < 1 - 1e-5). Vertices
     are welded by position first, as DTRT's OBJ loader shares them. Returns
     (a (E,3), b (E,3), n0 (E,3), n1 (E,3) or NaN for a boundary edge, length (E,))."""
-    _, weld = np.unique(np.round(P, 9), axis=0, return_inverse=True)
-    weld = weld.reshape(-1)
-    Fw = weld[F]
+    ids = weld(P, 1e-9)
+    Fw = ids[F]
     n = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
     faces_of: dict[tuple[int, int], list[int]] = {}
@@ -71,8 +72,8 @@ def dtrt_edges(P: np.ndarray, F: np.ndarray):
         for k in range(3):
             i, j = int(tri[k]), int(tri[(k + 1) % 3])
             faces_of.setdefault((min(i, j), max(i, j)), []).append(f)
-    rep = np.zeros(weld.max() + 1, int)
-    rep[weld] = np.arange(len(P))
+    rep = np.zeros(ids.max() + 1, int)
+    rep[ids] = np.arange(len(P))
     A, B, N0, N1 = [], [], [], []
     for (i, j), fs in faces_of.items():
         if len(fs) == 2 and float(n[fs[0]] @ n[fs[1]]) >= 1.0 - 1e-5:
@@ -97,16 +98,14 @@ def above_fraction(a, b, p, nrm):
 
 def first_hits(scene, res: int):
     """(points (K,3), shape index (K,), face normal (K,3), incoming direction (K,3)) of the
-    camera rays through the centres of a res x res film at their first non-null surface
+    camera rays (warp_rte.placement.camera_frame) through the centres of a res x res grid
+    over the film at their first non-null surface
     (brute-force ray/triangle; media on the way are not sampled)."""
-    cam = scene.sensors[0]
-    M = np.asarray(cam.to_world, float)
-    t = np.tan(np.radians(cam.fov) / 2)
+    o, R, U, f = camera_frame(scene.sensors[0])
     u = (np.arange(res) + 0.5) / res * 2 - 1
-    X, Y = np.meshgrid(u * t, -u * t)            # fov along x, square film
-    d = np.stack([X, Y, np.ones_like(X)], -1).reshape(-1, 3) @ M[:3, :3].T
+    X, Y = np.meshgrid(u, -u)                    # film x right, y up, in [-1, 1]
+    d = X.reshape(-1, 1) * R + Y.reshape(-1, 1) * U + f
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    o = M[:3, 3]
     best = np.full(len(d), np.inf)
     who = np.full(len(d), -1)
     nrm = np.zeros((len(d), 3))
